@@ -1,0 +1,122 @@
+# Fovea: ONNX image-to-image networks -> static int8/fp16 C for Cortex-A headsets.
+#   make                      host library and the fovea CLI      (build/host/)
+#   make test                 host suite + runtime suite under qemu, last line "N passed, M failed"
+#   make test SANITIZE=1      host suite under ASan+UBSan
+#   make demo                 the pipeline end to end on a zoo model
+#   make CROSS_COMPILE=aarch64-linux-gnu- BOARD=xr2   runtime library and its tests for a board
+# Board profiles: boards/<name>.mk (flags and what the SoC has).
+
+CROSS_COMPILE ?=
+ifeq ($(CROSS_COMPILE),)
+BOARD ?= host
+else
+BOARD ?= a76
+endif
+ifeq ($(wildcard boards/$(BOARD).mk),)
+$(error unknown BOARD '$(BOARD)'; boards: $(basename $(notdir $(wildcard boards/*.mk))))
+endif
+include boards/$(BOARD).mk
+
+CC      := $(CROSS_COMPILE)gcc
+AR      := $(CROSS_COMPILE)ar
+PYTHON  := /usr/bin/python3
+OUT     := build/$(BOARD)$(if $(SANITIZE),-san)
+
+WARN    := -Wall -Wextra -Werror -Wshadow -Wvla -Wstrict-prototypes
+# fp-contract=off: the reference kernels must round the same way on every target
+CFLAGS  ?= -O2 -g
+CFLAGS  += -std=c11 -D_GNU_SOURCE $(WARN) -ffp-contract=off $(BOARD_CFLAGS) -Iinclude -I$(OUT)/gen
+ifeq ($(BOARD_DOTPROD),1)
+CFLAGS  += -DFV_HAVE_DOTPROD=1
+endif
+ifeq ($(BOARD_FP16),1)
+CFLAGS  += -DFV_HAVE_FP16=1
+endif
+ifneq ($(SANITIZE),)
+CFLAGS  += -fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=all
+LDFLAGS += -fsanitize=address,undefined
+endif
+LDLIBS  := -lm
+ifeq ($(CROSS_COMPILE),)
+CFLAGS  += -I/usr/include/OpenEXR
+endif
+
+# --- layers, lowest first: runtime <- codegen <- quant <- host_tools -------------
+RUNTIME_SRC := $(wildcard runtime/*.c runtime/kernels/*.c)
+CODEGEN_SRC := $(wildcard codegen/*.c)
+QUANT_SRC   := $(wildcard quant/*.c)
+HOST_SRC    := $(filter-out host_tools/fovea.c,$(wildcard host_tools/*.c host_tools/io/*.c host_tools/baselines/*.c))
+ONNX_PROTO  := /usr/lib/python3/dist-packages/onnx/onnx.proto
+
+obj = $(patsubst %.c,$(OUT)/obj/%.o,$(1))
+RUNTIME_LIB := $(OUT)/libfovea_runtime.a
+HOST_LIB    := $(OUT)/libfovea_host.a
+HOST_LIBS   := -lprotobuf-c -lOpenEXRCore-3_1 -lm
+
+RUNTIME_TESTS := $(patsubst tests/runtime/%.c,$(OUT)/tests/%,$(wildcard tests/runtime/test_*.c))
+HOST_TESTS    := $(patsubst tests/host/%.c,$(OUT)/tests/%,$(wildcard tests/host/test_*.c))
+
+.PHONY: all deps runtime test test-host test-cross demo clean bench dataset report
+ifeq ($(CROSS_COMPILE),)
+all: $(OUT)/fovea
+else
+all: runtime
+endif
+runtime: $(RUNTIME_LIB)
+
+deps:
+	@scripts/deps.sh core
+
+$(OUT)/gen/onnx.pb-c.c $(OUT)/gen/onnx.pb-c.h: $(ONNX_PROTO)
+	@mkdir -p $(OUT)/gen
+	cp $(ONNX_PROTO) $(OUT)/gen/onnx.proto
+	cd $(OUT)/gen && protoc-c --c_out=. onnx.proto
+
+$(OUT)/obj/gen/onnx.pb-c.o: $(OUT)/gen/onnx.pb-c.c
+	@mkdir -p $(dir $@)
+	$(CC) $(filter-out -Wshadow -Wstrict-prototypes,$(CFLAGS)) -Wno-unused-parameter -c $< -o $@
+
+$(OUT)/obj/%.o: %.c | $(OUT)/gen/onnx.pb-c.h
+	@mkdir -p $(dir $@)
+	$(CC) $(CFLAGS) -MMD -MP -c $< -o $@
+
+$(RUNTIME_LIB): $(call obj,$(RUNTIME_SRC))
+	@rm -f $@
+	$(AR) rcs $@ $^
+
+$(HOST_LIB): $(call obj,$(CODEGEN_SRC) $(QUANT_SRC) $(HOST_SRC)) $(OUT)/obj/gen/onnx.pb-c.o
+	@rm -f $@
+	$(AR) rcs $@ $^
+
+$(OUT)/fovea: $(call obj,host_tools/fovea.c) $(HOST_LIB) $(RUNTIME_LIB)
+	$(CC) $(LDFLAGS) $^ $(HOST_LIBS) -o $@
+
+$(OUT)/tests/%: tests/runtime/%.c $(RUNTIME_LIB)
+	@mkdir -p $(dir $@)
+	$(CC) $(CFLAGS) $(LDFLAGS) $< $(RUNTIME_LIB) -lcmocka $(LDLIBS) -o $@
+
+$(OUT)/tests/%: tests/host/%.c $(HOST_LIB) $(RUNTIME_LIB)
+	@mkdir -p $(dir $@)
+	$(CC) $(CFLAGS) $(LDFLAGS) $< $(HOST_LIB) $(RUNTIME_LIB) -lcmocka $(HOST_LIBS) -o $@
+
+# --- tests ----------------------------------------------------------------------
+# The host suite, then the runtime suite cross-compiled and run under qemu-user on
+# three CPUs; tests/run.sh sums every suite into the last line.
+CROSS_TARGETS := aarch64-linux-gnu-:a76 aarch64-linux-gnu-:a53 arm-linux-gnueabihf-:armv7
+
+test: deps
+	@$(MAKE) --no-print-directory test-host-build
+	@if [ -z "$(SANITIZE)" ]; then for t in $(CROSS_TARGETS); do \
+	  $(MAKE) --no-print-directory CROSS_COMPILE=$${t%%:*} BOARD=$${t##*:} runtime-tests-build || exit 1; done; fi
+	@tests/run.sh "$(SANITIZE)"
+
+test-host-build: $(OUT)/fovea $(HOST_TESTS) $(RUNTIME_TESTS)
+runtime-tests-build: $(RUNTIME_TESTS)
+
+demo: deps all
+	@scripts/demo.sh $(OUT)/fovea
+
+clean:
+	rm -rf build
+
+-include $(shell find build -name '*.d' 2>/dev/null)

@@ -1,0 +1,12 @@
+# XR2-class headset SoC: Cortex-A78 prime/gold cores (dotprod, fp16 arithmetic)
+BOARD_DESC      := XR2-class Cortex-A78
+BOARD_ARCH      := aarch64
+BOARD_CFLAGS    := -march=armv8.2-a+dotprod+fp16 -mtune=cortex-a78
+BOARD_QEMU      := qemu-aarch64 -cpu cortex-a76
+BOARD_CORES     := 4
+BOARD_L1D_KB    := 64
+BOARD_L2_KB     := 512
+BOARD_L3_KB     := 4096
+BOARD_DOTPROD   := 1
+BOARD_FP16      := 1
+BOARD_CLOCK_MHZ := 2400

@@ -1,0 +1,28 @@
+/* Outputs are written to a temporary name beside the target and renamed into
+ * place only when complete, so a failure never leaves a partial file and never
+ * touches an existing one. */
+#ifndef FV_HOST_ATOMIC_FILE_H
+#define FV_HOST_ATOMIC_FILE_H
+
+#include <stdio.h>
+#include "fovea/status.h"
+
+typedef struct fv_atomic_file {
+  FILE *fp;
+  char path[4096];
+  char tmp_path[4096];
+} fv_atomic_file;
+
+fv_status fv_atomic_open(fv_atomic_file *f, const char *path, fv_error *err);
+/* Flushes, fsyncs, closes and renames; on any failure removes the temporary. */
+fv_status fv_atomic_commit(fv_atomic_file *f, fv_error *err);
+/* Closes and removes the temporary (safe after a failed commit). */
+void fv_atomic_abort(fv_atomic_file *f);
+
+/* For writers that need a path, not a FILE* (OpenEXRCore): makes a unique
+ * temporary name beside `path` in tmp (size >= 4096). */
+void fv_atomic_tmp_name(const char *path, char *tmp, size_t tmp_size);
+/* Renames tmp over path, removing tmp if that fails. */
+fv_status fv_atomic_rename(const char *tmp, const char *path, fv_error *err);
+
+#endif

@@ -1,0 +1,39 @@
+"""A small runner for the Python suites, printing cmocka's summary lines so
+tests/run.sh can sum them with the C suites."""
+import os
+import sys
+import traceback
+
+ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+FOVEA = os.environ.get("FOVEA_BIN", os.path.join(ROOT, "build", "host", "fovea"))
+
+_tests = []
+
+
+def test(fn):
+    _tests.append(fn)
+    return fn
+
+
+def main():
+    passed = failed = 0
+    names = []
+    for fn in _tests:
+        print(f"[ RUN      ] {fn.__name__}", flush=True)
+        try:
+            fn()
+        except Exception:  # a failing check or a crash both count as a failure
+            traceback.print_exc()
+            print(f"[  FAILED  ] {fn.__name__}", flush=True)
+            failed += 1
+            names.append(fn.__name__)
+        else:
+            print(f"[       OK ] {fn.__name__}", flush=True)
+            passed += 1
+    print(f"[==========] {passed + failed} test(s) run.")
+    print(f"[  PASSED  ] {passed} test(s).")
+    if failed:
+        print(f"[  FAILED  ] {failed} test(s), listed below:")
+        for n in names:
+            print(f"[  FAILED  ] {n}")
+    sys.exit(1 if failed else 0)
