@@ -1,0 +1,13 @@
+/* The fovea CLI's subcommands; host_tools/fovea.c dispatches on argv[1].
+ * Each takes argv from the subcommand name on, prints its own --help, reports
+ * errors as one line "fovea <cmd>: <file>: <problem>" on stderr and returns the
+ * process exit status. */
+#ifndef FV_HOST_COMMANDS_H
+#define FV_HOST_COMMANDS_H
+
+int fv_cmd_info(int argc, char **argv);
+int fv_cmd_run(int argc, char **argv);
+int fv_cmd_baseline(int argc, char **argv);
+int fv_cmd_compare(int argc, char **argv);
+
+#endif
