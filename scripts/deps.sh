@@ -7,7 +7,7 @@ core="build-essential pkg-config libopenexr-dev libgpiod-dev libprotobuf-c-dev p
  gcc-aarch64-linux-gnu libc6-dev-arm64-cross gcc-arm-linux-gnueabihf libc6-dev-armhf-cross
  qemu-user clang valgrind"
 foreign="libcmocka-dev:arm64 libcmocka-dev:armhf"
-dataset="blender"
+dataset="blender python3-openimageio openimageio-tools openexr"
 bench="libxnnpack-dev libpthreadpool-dev libcpuinfo-dev nodejs npm"
 want=$core
 case "${1:-core}" in
