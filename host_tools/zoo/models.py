@@ -1,0 +1,306 @@
+"""Fovea model zoo: PyTorch modules exported to ONNX for the Fovea importer.
+
+Families
+  rdae      recurrent denoising autoencoder (Chaitanya et al. 2017)
+  unet      the same U-Net without recurrence (comparison baseline)
+  deepfocus varifocal defocus network (Xiao et al. 2018)
+
+Every module takes the *raw* frame tensors named after the EXR layers of the
+frame format and does all pre/post-processing in the graph, so the exported
+ONNX file is self-contained (see docs/model-format.md and docs/zoo.md):
+
+  denoisers:  forward(color, albedo, normal, depth, roughness, *states)
+                  -> (color_out, *new_states)
+  deepfocus:  forward(color, depth, focus, aperture) -> color_out
+
+Only ONNX ops the Fovea importer supports are emitted (Conv, LeakyRelu, Elu,
+Relu, MaxPool, Resize nearest, Concat, Add, Sub, Mul, Div, Log, Exp, Max,
+Clip, SpaceToDepth, DepthToSpace, Constant).  export.py checks that.
+
+load_zoo(name) rebuilds the exact exported module from models/<name>.pt.
+"""
+import os
+
+import torch
+import torch.nn as nn
+import torch.nn.functional as F
+
+ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+MODELS_DIR = os.path.join(ROOT, "models")
+
+# Name -> (family, constructor kwargs).  docs/zoo.md lists the same table.
+ZOO = {
+    "rdae8": ("rdae", dict(base=8, levels=4, recurrent=True)),
+    "rdae16": ("rdae", dict(base=16, levels=4, recurrent=True)),
+    "rdae32": ("rdae", dict(base=32, levels=4, recurrent=True)),
+    "unet16": ("unet", dict(base=16, levels=4, recurrent=False)),
+    "deepfocus": ("deepfocus", dict(width=32, depth=8)),
+}
+
+ALBEDO_EPS = 0.01   # demodulation: irradiance = color / (albedo + eps)
+SLOPE = 0.1         # LeakyReLU slope (Chaitanya 2017)
+
+
+def level_channels(base, levels):
+    """Channel counts of the encoder levels 0..levels (the last is the
+    bottleneck): base * (4/3)^i rounded, e.g. 32 -> 32 43 57 76 101."""
+    return [int(round(base * (4.0 / 3.0) ** i)) for i in range(levels + 1)]
+
+
+def recip(x):
+    """1/x as an ONNX Div (a plain `1.0 / x` exports as Reciprocal)."""
+    return torch.div(torch.tensor(1.0, dtype=x.dtype), x)
+
+
+def conv3(cin, cout):
+    return nn.Conv2d(cin, cout, 3, padding=1)
+
+
+class RecurrentBlock(nn.Module):
+    """a = LReLU(conv(x)); h_t = LReLU(conv(LReLU(conv(concat(a, h_{t-1})))));
+    output h_t.  Without recurrence the hidden path sees only a."""
+
+    def __init__(self, cin, c, recurrent):
+        super().__init__()
+        self.recurrent = recurrent
+        self.conv_x = conv3(cin, c)
+        self.conv_h1 = conv3(2 * c if recurrent else c, c)
+        self.conv_h2 = conv3(c, c)
+
+    def forward(self, x, h_prev=None):
+        a = F.leaky_relu(self.conv_x(x), SLOPE)
+        if self.recurrent:
+            a = torch.cat([a, h_prev], dim=1)
+        h = F.leaky_relu(self.conv_h1(a), SLOPE)
+        return F.leaky_relu(self.conv_h2(h), SLOPE)
+
+
+def denoise_features(color, albedo, normal, depth, roughness):
+    """In-graph input transform shared by the denoisers.  Returns the network
+    input (11 channels) and the modulation term albedo + eps."""
+    mod = albedo + ALBEDO_EPS
+    irr = torch.log(torch.relu(color) / mod + 1.0)        # demodulate, log1p (HDR)
+    dn = recip(depth + 1.0)                              # depth -> (0, 1]
+    return torch.cat([irr, albedo, normal, dn, roughness], dim=1), mod
+
+
+class DenoiseUNet(nn.Module):
+    """RDAE (recurrent=True) or plain U-Net (recurrent=False).
+
+    levels poolings (2x2 max) -> frame size must be a multiple of 2^levels.
+    Encoder level i (resolution 1/2^i, i < levels) and the bottleneck
+    (i = levels) each have one RecurrentBlock; state i has level_channels[i]
+    channels at 1/2^i resolution.  Decoder: nearest x2 upsample, concat skip,
+    two 3x3 conv + LReLU; a final 3x3 conv to 3 channels (log irradiance)."""
+
+    IN_CH = 11
+
+    def __init__(self, base=16, levels=4, recurrent=True):
+        super().__init__()
+        self.base, self.levels, self.recurrent = base, levels, recurrent
+        ch = level_channels(base, levels)
+        self.channels = ch
+        self.enc = nn.ModuleList()
+        cin = self.IN_CH
+        for i in range(levels + 1):
+            self.enc.append(RecurrentBlock(cin, ch[i], recurrent))
+            cin = ch[i]
+        self.dec = nn.ModuleList()
+        for i in reversed(range(levels)):
+            self.dec.append(nn.ModuleList([conv3(ch[i + 1] + ch[i], ch[i]), conv3(ch[i], ch[i])]))
+        self.out = conv3(ch[0], 3)
+
+    @property
+    def num_states(self):
+        return self.levels + 1 if self.recurrent else 0
+
+    def state_shapes(self, h, w):
+        return [(1, self.channels[i], h >> i, w >> i) for i in range(self.num_states)]
+
+    def zero_states(self, n, h, w, device=None):
+        return [torch.zeros(n, self.channels[i], h >> i, w >> i, device=device)
+                for i in range(self.num_states)]
+
+    def forward(self, color, albedo, normal, depth, roughness, *states):
+        x, mod = denoise_features(color, albedo, normal, depth, roughness)
+        skips, new_states = [], []
+        for i, blk in enumerate(self.enc):
+            h = blk(x, states[i] if self.recurrent else None)
+            if self.recurrent:
+                new_states.append(h)
+            if i < self.levels:
+                skips.append(h)
+                x = F.max_pool2d(h, 2)
+            else:
+                x = h
+        for j, (c1, c2) in enumerate(self.dec):
+            i = self.levels - 1 - j
+            x = F.interpolate(x, scale_factor=2.0, mode="nearest")
+            x = torch.cat([x, skips[i]], dim=1)
+            x = F.leaky_relu(c1(x), SLOPE)
+            x = F.leaky_relu(c2(x), SLOPE)
+        y = self.out(x)
+        out = torch.relu((torch.exp(y) - 1.0) * mod)          # inverse log1p, remodulate, clamp
+        return (out, *new_states)
+
+
+# --- DeepFocus -------------------------------------------------------------------
+
+def space_to_depth(x, r):
+    """ONNX SpaceToDepth: out channel = (dy*r + dx)*C + c."""
+    n, c, h, w = x.shape
+    x = x.reshape(n, c, h // r, r, w // r, r)
+    x = x.permute(0, 3, 5, 1, 2, 4)
+    return x.reshape(n, c * r * r, h // r, w // r)
+
+
+def depth_to_space(x, r):
+    """ONNX DepthToSpace, mode DCR (the inverse of space_to_depth)."""
+    n, c, h, w = x.shape
+    x = x.reshape(n, r, r, c // (r * r), h, w)
+    x = x.permute(0, 3, 4, 1, 5, 2)
+    return x.reshape(n, c // (r * r), h * r, w * r)
+
+
+class _S2D(torch.autograd.Function):
+    @staticmethod
+    def forward(ctx, x, r):
+        ctx.r = r
+        return space_to_depth(x, r)
+
+    @staticmethod
+    def backward(ctx, g):
+        return depth_to_space(g, ctx.r), None
+
+    @staticmethod
+    def symbolic(g, x, r):
+        return g.op("SpaceToDepth", x, blocksize_i=r)
+
+
+class _D2S(torch.autograd.Function):
+    @staticmethod
+    def forward(ctx, x, r):
+        ctx.r = r
+        return depth_to_space(x, r)
+
+    @staticmethod
+    def backward(ctx, g):
+        return space_to_depth(g, ctx.r), None
+
+    @staticmethod
+    def symbolic(g, x, r):
+        return g.op("DepthToSpace", x, blocksize_i=r, mode_s="DCR")
+
+
+# CoC map: coc = COC_SCALE * aperture_radius[m] * |1/depth - 1/focus| [1/m].
+# With the zoo's camera (docs/dataset.md) the blur radius in pixels at 128 px is
+# about 1.6 * coc, so the map is ~0..6 on the training data.
+COC_SCALE = 100.0
+MIN_DEPTH = 0.05
+
+
+class DeepFocus(nn.Module):
+    """Varifocal defocus (DeepFocus 'lvf-c' style, RGB at once).
+
+    In graph: diopter = 1/max(depth, 0.05); coc = 100 * aperture * |diopter - 1/focus|;
+    x = concat(color, 0.25*diopter, coc) -> SpaceToDepth(2) -> conv3x3+ELU (width)
+    -> depth-2 inner 3x3 conv+ELU layers with residual adds every second layer
+    -> conv3x3 to 12 -> DepthToSpace(2) -> color + that, clamped at 0."""
+
+    def __init__(self, width=32, depth=8):
+        super().__init__()
+        self.width, self.depth = width, depth
+        self.inp = conv3(5 * 4, width)
+        self.body = nn.ModuleList([conv3(width, width) for _ in range(depth - 2)])
+        self.outc = conv3(width, 3 * 4)
+
+    def features(self, color, depth, focus, aperture):
+        diop = recip(torch.clamp(depth, min=MIN_DEPTH))
+        d = diop - recip(focus)
+        coc = torch.maximum(d, d * -1.0) * (aperture * COC_SCALE)
+        return torch.cat([color, diop * 0.25, coc], dim=1)
+
+    def forward(self, color, depth, focus, aperture):
+        x = self.features(color, depth, focus, aperture)
+        x = F.elu(self.inp(_S2D.apply(x, 2)))
+        skip = x
+        for k, conv in enumerate(self.body):
+            x = F.elu(conv(x))
+            if k % 2 == 1:
+                x = x + skip
+                skip = x
+        y = _D2S.apply(self.outc(x), 2)
+        return torch.relu(color + y)
+
+
+# --- construction / loading ---------------------------------------------------
+
+def build(family, **kw):
+    if family in ("rdae", "unet"):
+        return DenoiseUNet(**kw)
+    if family == "deepfocus":
+        return DeepFocus(**kw)
+    raise ValueError(f"unknown family {family!r}")
+
+
+def build_zoo(name):
+    family, kw = ZOO[name]
+    return build(family, **kw)
+
+
+def save_zoo(name, model, path=None, extra=None):
+    family, kw = ZOO[name]
+    blob = {"name": name, "family": family, "kwargs": kw, "state_dict": model.state_dict()}
+    if extra:
+        blob.update(extra)
+    path = path or os.path.join(MODELS_DIR, name + ".pt")
+    tmp = path + ".tmp"
+    torch.save(blob, tmp)
+    os.replace(tmp, path)
+
+
+def load_zoo(name, path=None):
+    """Rebuild the module exported as models/<name>.onnx, weights included,
+    in eval mode.  Its forward computes what the ONNX model computes."""
+    path = path or os.path.join(MODELS_DIR, name + ".pt")
+    blob = torch.load(path, map_location="cpu")
+    if isinstance(blob, dict) and "state_dict" in blob:
+        model = build(blob["family"], **blob["kwargs"])
+        model.load_state_dict(blob["state_dict"])
+    else:                                   # a bare state_dict
+        model = build_zoo(name)
+        model.load_state_dict(blob)
+    return model.eval()
+
+
+def count_params(model):
+    return sum(p.numel() for p in model.parameters())
+
+
+def macs_per_pixel(model, h=256, w=256):
+    """Multiply-accumulates of all Conv layers per output pixel, counted with
+    forward hooks on a (h, w) frame (frame-size independent up to rounding)."""
+    total = [0]
+
+    def hook(mod, inp, out):
+        k = mod.kernel_size[0] * mod.kernel_size[1]
+        total[0] += out.numel() * (mod.in_channels // mod.groups) * k
+
+    hs = [m.register_forward_hook(hook) for m in model.modules() if isinstance(m, nn.Conv2d)]
+    with torch.no_grad():
+        model(*example_inputs(model, h, w))
+    for x in hs:
+        x.remove()
+    return total[0] / (h * w)
+
+
+def example_inputs(model, h, w, seed=0):
+    g = torch.Generator().manual_seed(seed)
+    r = lambda *s: torch.rand(*s, generator=g)
+    if isinstance(model, DeepFocus):
+        return (r(1, 3, h, w), 0.5 + 5 * r(1, 1, h, w),
+                torch.full((1, 1, 1, 1), 1.5), torch.full((1, 1, 1, 1), 0.02))
+    normal = r(1, 3, h, w) * 2 - 1
+    ins = [r(1, 3, h, w) * 4, r(1, 3, h, w), normal, 1 + 10 * r(1, 1, h, w), r(1, 1, h, w)]
+    ins += [0.1 * r(*s) for s in model.state_shapes(h, w)]
+    return tuple(ins)
