@@ -1,0 +1,127 @@
+#include <stdlib.h>
+#include <string.h>
+
+#include "ir.h"
+
+static const char *const op_names[FV_OP_COUNT] = {
+#define FV_OP(id, onnx_name) onnx_name,
+#include "ops.def"
+#undef FV_OP
+};
+
+const char *fv_op_name(fv_op op) { return op < FV_OP_COUNT ? op_names[op] : "?"; }
+
+static void *grow(void *p, int *cap, int need, size_t elem) {
+  if (need <= *cap) return p;
+  int n = *cap ? *cap * 2 : 64;
+  while (n < need) n *= 2;
+  void *q = realloc(p, (size_t)n * elem);
+  if (!q) return NULL;
+  memset((char *)q + (size_t)*cap * elem, 0, (size_t)(n - *cap) * elem);
+  *cap = n;
+  return q;
+}
+
+int fv_graph_add_tensor(fv_graph *g, const char *name) {
+  fv_tensor *t = grow(g->tensors, &g->cap_tensors, g->num_tensors + 1, sizeof *t);
+  if (!t) return -1;
+  g->tensors = t;
+  fv_tensor *nt = &t[g->num_tensors];
+  memset(nt, 0, sizeof *nt);
+  nt->name = strdup(name ? name : "");
+  if (!nt->name) return -1;
+  nt->rank = -1;
+  nt->producer = -1;
+  nt->alias_of = -1;
+  return g->num_tensors++;
+}
+
+int fv_graph_add_node(fv_graph *g, fv_op op, const char *name) {
+  fv_node *n = grow(g->nodes, &g->cap_nodes, g->num_nodes + 1, sizeof *n);
+  if (!n) return -1;
+  g->nodes = n;
+  fv_node *nn = &n[g->num_nodes];
+  memset(nn, 0, sizeof *nn);
+  nn->op = op;
+  nn->name = strdup(name ? name : "");
+  if (!nn->name) return -1;
+  return g->num_nodes++;
+}
+
+int fv_graph_find_tensor(const fv_graph *g, const char *name) {
+  for (int i = 0; i < g->num_tensors; i++)
+    if (!strcmp(g->tensors[i].name, name)) return i;
+  return -1;
+}
+
+const char *fv_graph_meta(const fv_graph *g, const char *key) {
+  for (int i = 0; i < g->num_meta; i++)
+    if (!strcmp(g->meta[i].key, key)) return g->meta[i].value;
+  return NULL;
+}
+
+int64_t fv_tensor_count(const fv_tensor *t) {
+  int64_t n = 1;
+  for (int i = 0; i < t->rank; i++) n *= t->dims[i];
+  return n;
+}
+
+void fv_tensor_dims4(const fv_tensor *t, int64_t d[4]) {
+  for (int i = 0; i < 4; i++) d[i] = 1;
+  /* ranks above 4 fold their leading dims into the first */
+  int r = t->rank < 0 ? 0 : t->rank;
+  for (int i = 0; i < r; i++) {
+    int j = i - r + 4;
+    if (j < 0) d[0] *= t->dims[i];
+    else if (j == 0 && r > 4) d[0] *= t->dims[i];
+    else d[j] = t->dims[i];
+  }
+}
+
+int fv_graph_storage(const fv_graph *g, int t) {
+  while (t >= 0 && g->tensors[t].alias_of >= 0) t = g->tensors[t].alias_of;
+  return t;
+}
+
+int fv_graph_consumers(const fv_graph *g, int t, int *first_consumer) {
+  int count = 0;
+  if (first_consumer) *first_consumer = -1;
+  for (int n = 0; n < g->num_nodes; n++) {
+    if (g->nodes[n].dead) continue;
+    for (int i = 0; i < g->nodes[n].num_inputs; i++)
+      if (g->nodes[n].inputs[i] == t) {
+        if (count++ == 0 && first_consumer) *first_consumer = n;
+      }
+  }
+  return count;
+}
+
+int fv_graph_is_output(const fv_graph *g, int t) {
+  for (int i = 0; i < g->num_outputs; i++)
+    if (g->outputs[i] == t) return 1;
+  return 0;
+}
+
+void fv_graph_free(fv_graph *g) {
+  for (int i = 0; i < g->num_tensors; i++) {
+    free(g->tensors[i].name);
+    free(g->tensors[i].data);
+    for (int d = 0; d < FV_IR_MAX_RANK; d++) free(g->tensors[i].dim_params[d]);
+  }
+  for (int i = 0; i < g->num_nodes; i++) {
+    free(g->nodes[i].name);
+    free(g->nodes[i].act_name);
+  }
+  for (int i = 0; i < g->num_meta; i++) {
+    free(g->meta[i].key);
+    free(g->meta[i].value);
+  }
+  free(g->tensors);
+  free(g->nodes);
+  free(g->inputs);
+  free(g->outputs);
+  free(g->meta);
+  free(g->states);
+  free(g->path);
+  memset(g, 0, sizeof *g);
+}

@@ -1,0 +1,119 @@
+/* The graph IR: one representation from ONNX import to code generation.
+ * Tensors and nodes live in arrays and refer to each other by index. */
+#ifndef FV_CODEGEN_IR_H
+#define FV_CODEGEN_IR_H
+
+#include <stdint.h>
+
+#include "fovea/kernels.h"
+#include "fovea/status.h"
+
+#define FV_IR_MAX_RANK 8
+#define FV_NODE_MAX_INPUTS 16
+#define FV_NODE_MAX_OUTPUTS 2
+
+/* The operator table: one row per operator (see ops.def). */
+typedef enum fv_op {
+#define FV_OP(id, onnx_name) FV_OP_##id,
+#include "ops.def"
+#undef FV_OP
+  FV_OP_COUNT
+} fv_op;
+
+typedef enum fv_dtype { FV_DTYPE_FLOAT32, FV_DTYPE_INT64 } fv_dtype;
+
+typedef struct fv_tensor {
+  char *name;
+  fv_dtype dtype;
+  int rank;                        /* -1 until shape inference */
+  int64_t dims[FV_IR_MAX_RANK];
+  char *dim_params[FV_IR_MAX_RANK]; /* graph inputs: symbolic dims, else NULL */
+  void *data;                      /* constants: float or int64_t values, owned */
+  int producer;                    /* node index, -1 for inputs and constants */
+  int alias_of;                    /* -1, or a tensor whose buffer this one shares */
+} fv_tensor;
+
+/* Per-operator attributes, filled at import from ONNX attributes and, after
+ * shape inference, from constant inputs (Resize scales, Pad pads, Slice). */
+typedef struct fv_attrs {
+  int kernel[2], stride[2], dilation[2];
+  int pads[4];                     /* top, left, bottom, right */
+  int ceil_mode, count_include_pad, group;
+  float alpha, beta;               /* LeakyRelu/Elu alpha, Clip min/max, Pow exponent */
+  int axis;                        /* Concat, Gather, Softmax-free ops */
+  int block;                       /* SpaceToDepth/DepthToSpace */
+  fv_shuffle_order order;
+  fv_resize_mode resize_mode;
+  fv_resize_coord coord;
+  fv_resize_nearest nearest;
+  float scale_h, scale_w;
+  int64_t slice_start[4], slice_step[4];
+  int64_t pad_before[4];
+  float pad_value;
+  int perm[FV_IR_MAX_RANK], num_perm;   /* Transpose */
+  int64_t ints[FV_IR_MAX_RANK]; int num_ints; /* Unsqueeze/Squeeze axes (opset < 13) */
+  int64_t to_dtype;                /* Cast */
+} fv_attrs;
+
+typedef struct fv_node {
+  fv_op op;
+  char *name;
+  int num_inputs, num_outputs;
+  int inputs[FV_NODE_MAX_INPUTS];  /* -1: optional input absent */
+  int outputs[FV_NODE_MAX_OUTPUTS];
+  fv_attrs attrs;
+  fv_activation act;               /* activation fused into this node */
+  char *act_name;                  /* name of the fused activation node */
+  int dead;
+  int64_t macs, params;
+} fv_node;
+
+typedef struct fv_kv { char *key, *value; } fv_kv;
+typedef struct fv_state_pair { int input, output; } fv_state_pair;
+
+typedef struct fv_graph {
+  char *path;                      /* for messages */
+  fv_tensor *tensors; int num_tensors, cap_tensors;
+  fv_node *nodes; int num_nodes, cap_nodes;
+  int *inputs; int num_inputs;     /* graph inputs, initializers excluded */
+  int *outputs; int num_outputs;
+  fv_kv *meta; int num_meta;
+  fv_state_pair *states; int num_states;
+  int64_t opset;
+} fv_graph;
+
+const char *fv_op_name(fv_op op);
+
+/* Loads an ONNX file: operators mapped, attributes read, shapes left
+ * symbolic.  Every problem is an error naming the file and the node. */
+fv_status fv_onnx_load(const char *path, fv_graph *g, fv_error *err);
+
+/* Binds symbolic dims (height, width, height/K...) and explicit input shapes
+ * (NULL to keep), infers every shape, folds constants and runs the passes
+ * (BatchNorm into Conv, activation fusion, pixel shuffle patterns, layout
+ * no-ops, dead nodes), then counts MACs and parameters. */
+typedef struct fv_bind {
+  int64_t height, width;           /* 0: take from the inputs' static dims */
+  int num_shapes;
+  const char *const *shape_names;
+  const int64_t (*shapes)[4];      /* explicit [N,C,H,W] per named input */
+} fv_bind;
+fv_status fv_graph_prepare(fv_graph *g, const fv_bind *bind, fv_error *err);
+
+void fv_graph_free(fv_graph *g);
+
+int fv_graph_find_tensor(const fv_graph *g, const char *name);
+const char *fv_graph_meta(const fv_graph *g, const char *key);
+int64_t fv_tensor_count(const fv_tensor *t);
+/* Dims right-aligned to rank 4 (leading 1s): the kernels' view. */
+void fv_tensor_dims4(const fv_tensor *t, int64_t d[4]);
+/* The tensor whose buffer holds t's values (follows aliases). */
+int fv_graph_storage(const fv_graph *g, int t);
+
+/* Internal helpers shared by import and passes. */
+int fv_graph_add_tensor(fv_graph *g, const char *name);
+int fv_graph_add_node(fv_graph *g, fv_op op, const char *name);
+int fv_graph_consumers(const fv_graph *g, int t, int *first_consumer);
+int fv_graph_is_output(const fv_graph *g, int t);
+
+#endif

@@ -1,0 +1,109 @@
+/* Reference kernels: plain scalar code that defines what every operator
+ * computes.  Optimized kernels live beside them and must match them.
+ * Float tensors are NCHW, batch 1, densely packed. */
+#ifndef FOVEA_KERNELS_H
+#define FOVEA_KERNELS_H
+
+#include <stddef.h>
+#include <stdint.h>
+
+/* Unary operators, also used as the activation fused into a producer. */
+typedef enum fv_unary_op {
+  FV_UNARY_IDENTITY = 0,
+  FV_UNARY_RELU,
+  FV_UNARY_LEAKY_RELU, /* alpha: negative slope */
+  FV_UNARY_CLIP,       /* [alpha, beta] */
+  FV_UNARY_ELU,        /* alpha */
+  FV_UNARY_TANH,
+  FV_UNARY_SIGMOID,
+  FV_UNARY_LOG,
+  FV_UNARY_EXP,
+  FV_UNARY_POW,        /* x^alpha */
+} fv_unary_op;
+
+typedef struct fv_activation {
+  fv_unary_op op;
+  float alpha, beta;
+} fv_activation;
+
+float fv_unary_f32(fv_activation act, float x);
+void fv_unary_f32_ref(fv_activation act, const float *x, float *y, size_t n);
+
+typedef enum fv_binary_op {
+  FV_BINARY_ADD, FV_BINARY_SUB, FV_BINARY_MUL, FV_BINARY_DIV,
+  FV_BINARY_MAX, FV_BINARY_MIN, FV_BINARY_POW,
+} fv_binary_op;
+
+/* 4-D numpy broadcasting: each input dim is 1 or equal to the output's. */
+void fv_binary_f32_ref(fv_binary_op op, const float *a, const int64_t a_dims[4],
+                       const float *b, const int64_t b_dims[4], float *y,
+                       const int64_t y_dims[4]);
+
+typedef struct fv_conv2d_params {
+  int in_c, in_h, in_w;
+  int out_c, out_h, out_w;
+  int k_h, k_w;
+  int stride_h, stride_w;
+  int pad_top, pad_left;   /* bottom/right padding is implied by out_h/out_w */
+  int dil_h, dil_w;
+  fv_activation act;
+} fv_conv2d_params;
+
+/* w: [out_c][in_c][k_h][k_w]; bias: [out_c] or NULL. */
+void fv_conv2d_f32_ref(const fv_conv2d_params *p, const float *x, const float *w,
+                       const float *bias, float *y);
+/* Same sums accumulated in double: the checking mode of the float reference. */
+void fv_conv2d_f32_acc64_ref(const fv_conv2d_params *p, const float *x, const float *w,
+                             const float *bias, float *y);
+
+typedef enum fv_pool_kind { FV_POOL_MAX, FV_POOL_AVG } fv_pool_kind;
+
+typedef struct fv_pool2d_params {
+  fv_pool_kind kind;
+  int c, in_h, in_w, out_h, out_w;
+  int k_h, k_w, stride_h, stride_w, pad_top, pad_left;
+  int count_include_pad;  /* average pooling: padded cells count as zeros */
+} fv_pool2d_params;
+
+void fv_pool2d_f32_ref(const fv_pool2d_params *p, const float *x, float *y);
+
+typedef enum fv_resize_mode { FV_RESIZE_NEAREST, FV_RESIZE_LINEAR } fv_resize_mode;
+typedef enum fv_resize_coord {
+  FV_COORD_HALF_PIXEL, FV_COORD_PYTORCH_HALF_PIXEL, FV_COORD_ALIGN_CORNERS,
+  FV_COORD_ASYMMETRIC, FV_COORD_TF_HALF_PIXEL_FOR_NN,
+} fv_resize_coord;
+typedef enum fv_resize_nearest {
+  FV_NEAREST_ROUND_PREFER_FLOOR, FV_NEAREST_ROUND_PREFER_CEIL, FV_NEAREST_FLOOR, FV_NEAREST_CEIL,
+} fv_resize_nearest;
+
+typedef struct fv_resize_params {
+  fv_resize_mode mode;
+  fv_resize_coord coord;
+  fv_resize_nearest nearest;
+  int c, in_h, in_w, out_h, out_w;
+  float scale_h, scale_w;   /* output / input, as the ONNX Resize defines it */
+} fv_resize_params;
+
+void fv_resize_f32_ref(const fv_resize_params *p, const float *x, float *y);
+
+/* Pixel (un)shuffle.  DCR: channel index (by*b + bx)*C + c (ONNX default);
+ * CRD: c*b*b + by*b + bx (PyTorch pixel_shuffle / pixel_unshuffle). */
+typedef enum fv_shuffle_order { FV_SHUFFLE_DCR, FV_SHUFFLE_CRD } fv_shuffle_order;
+void fv_space_to_depth_f32_ref(fv_shuffle_order order, int block, int c, int h, int w,
+                               const float *x, float *y);  /* y: [c*b*b][h/b][w/b] */
+void fv_depth_to_space_f32_ref(fv_shuffle_order order, int block, int c, int h, int w,
+                               const float *x, float *y);  /* x: [c][h][w], y: [c/(b*b)][h*b][w*b] */
+
+/* Copies x (dims x_dims) into y at offset `offset` along `axis` of y_dims (4-D). */
+void fv_concat_part_f32_ref(const float *x, const int64_t x_dims[4], int axis,
+                            int64_t offset, float *y, const int64_t y_dims[4]);
+
+/* y[i] = x[start + i*step] per axis (4-D, positive steps). */
+void fv_slice_f32_ref(const float *x, const int64_t x_dims[4], const int64_t start[4],
+                      const int64_t step[4], float *y, const int64_t y_dims[4]);
+
+/* Constant padding: y_dims = x_dims + before + after (4-D, non-negative pads). */
+void fv_pad_f32_ref(const float *x, const int64_t x_dims[4], const int64_t before[4],
+                    float value, float *y, const int64_t y_dims[4]);
+
+#endif

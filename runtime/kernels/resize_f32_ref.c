@@ -1,0 +1,64 @@
+#include <math.h>
+
+#include "fovea/kernels.h"
+
+/* Source coordinate of output index i, as ONNX Resize defines it. */
+static float source_coord(fv_resize_coord mode, int i, int in_len, int out_len, float scale) {
+  switch (mode) {
+  case FV_COORD_HALF_PIXEL: return ((float)i + 0.5f) / scale - 0.5f;
+  case FV_COORD_PYTORCH_HALF_PIXEL: return out_len > 1 ? ((float)i + 0.5f) / scale - 0.5f : 0.0f;
+  case FV_COORD_ALIGN_CORNERS:
+    return out_len > 1 ? (float)i * (float)(in_len - 1) / (float)(out_len - 1) : 0.0f;
+  case FV_COORD_ASYMMETRIC: return (float)i / scale;
+  case FV_COORD_TF_HALF_PIXEL_FOR_NN: return ((float)i + 0.5f) / scale;
+  }
+  return 0.0f;
+}
+
+static int nearest_index(fv_resize_nearest mode, float s, int len) {
+  float r;
+  switch (mode) {
+  case FV_NEAREST_FLOOR: r = floorf(s); break;
+  case FV_NEAREST_CEIL: r = ceilf(s); break;
+  case FV_NEAREST_ROUND_PREFER_CEIL: r = floorf(s + 0.5f); break;
+  default: r = s - floorf(s) == 0.5f ? floorf(s) : roundf(s); break;
+  }
+  int k = (int)r;
+  return k < 0 ? 0 : (k >= len ? len - 1 : k);
+}
+
+typedef struct tap { int i0, i1; float frac; } tap;
+
+static tap linear_tap(float s, int len) {
+  if (s < 0.0f) s = 0.0f;
+  if (s > (float)(len - 1)) s = (float)(len - 1);
+  tap t = {(int)s, 0, 0.0f};
+  t.i1 = t.i0 + 1 < len ? t.i0 + 1 : t.i0;
+  t.frac = s - (float)t.i0;
+  return t;
+}
+
+void fv_resize_f32_ref(const fv_resize_params *p, const float *x, float *y) {
+  for (int c = 0; c < p->c; c++) {
+    const float *xc = x + (size_t)c * p->in_h * p->in_w;
+    float *yc = y + (size_t)c * p->out_h * p->out_w;
+    for (int oy = 0; oy < p->out_h; oy++) {
+      float sy = source_coord(p->coord, oy, p->in_h, p->out_h, p->scale_h);
+      for (int ox = 0; ox < p->out_w; ox++) {
+        float sx = source_coord(p->coord, ox, p->in_w, p->out_w, p->scale_w);
+        float v;
+        if (p->mode == FV_RESIZE_NEAREST) {
+          v = xc[(size_t)nearest_index(p->nearest, sy, p->in_h) * p->in_w +
+                 nearest_index(p->nearest, sx, p->in_w)];
+        } else {
+          tap ty = linear_tap(sy, p->in_h), tx = linear_tap(sx, p->in_w);
+          const float *r0 = xc + (size_t)ty.i0 * p->in_w, *r1 = xc + (size_t)ty.i1 * p->in_w;
+          float top = r0[tx.i0] + (r0[tx.i1] - r0[tx.i0]) * tx.frac;
+          float bottom = r1[tx.i0] + (r1[tx.i1] - r1[tx.i0]) * tx.frac;
+          v = top + (bottom - top) * ty.frac;
+        }
+        yc[(size_t)oy * p->out_w + ox] = v;
+      }
+    }
+  }
+}

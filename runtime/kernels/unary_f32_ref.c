@@ -1,0 +1,23 @@
+#include <math.h>
+
+#include "fovea/kernels.h"
+
+float fv_unary_f32(fv_activation act, float x) {
+  switch (act.op) {
+  case FV_UNARY_IDENTITY: return x;
+  case FV_UNARY_RELU: return x > 0.0f ? x : 0.0f;
+  case FV_UNARY_LEAKY_RELU: return x >= 0.0f ? x : x * act.alpha;
+  case FV_UNARY_CLIP: return x < act.alpha ? act.alpha : (x > act.beta ? act.beta : x);
+  case FV_UNARY_ELU: return x > 0.0f ? x : act.alpha * expm1f(x);
+  case FV_UNARY_TANH: return tanhf(x);
+  case FV_UNARY_SIGMOID: return 1.0f / (1.0f + expf(-x));
+  case FV_UNARY_LOG: return logf(x);
+  case FV_UNARY_EXP: return expf(x);
+  case FV_UNARY_POW: return powf(x, act.alpha);
+  }
+  return x;
+}
+
+void fv_unary_f32_ref(fv_activation act, const float *x, float *y, size_t n) {
+  for (size_t i = 0; i < n; i++) y[i] = fv_unary_f32(act, x[i]);
+}
