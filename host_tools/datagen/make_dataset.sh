@@ -1,0 +1,61 @@
+#!/bin/sh
+# Regenerates the zoo's training and held-out data under data/ (git-ignored).
+#
+#   data/train/seq_<seed>/frame_000..007.exr   denoising, seeds 0..TRAIN-1, 256 spp references
+#   data/eval/seq_<seed>/...                   held out, seeds 10000.., 1024 spp references
+#   data/focus_train/view_<seed>_f<k>.exr      DeepFocus, seeds 0..FOCUS-1, 3 focus distances, 256 spp
+#   data/focus_eval/view_<seed>_f<k>.exr       held out, seeds 10000.., 1024 spp
+#
+# Usage: host_tools/datagen/make_dataset.sh [TRAIN [EVAL [FOCUS [FOCUS_EVAL]]]]
+#   defaults 40 6 30 6.  SIZE (default 128), JOBS (parallel Blender processes,
+#   default 1), THREADS (per process, default 2) and DATA (default data) come
+#   from the environment.  Finished items (meta.json / view json present) are
+#   skipped, so an interrupted run resumes.  Roughly 45 s per training
+#   sequence and 20 s per focus view at 128x128 on 2 cores; the 1024 spp eval
+#   items take about 4x as long.
+set -eu
+cd "$(dirname "$0")/../.."
+TRAIN=${1:-40}; EVAL=${2:-6}; FOCUS=${3:-30}; FOCUS_EVAL=${4:-6}
+SIZE=${SIZE:-128}; JOBS=${JOBS:-1}; THREADS=${THREADS:-2}; DATA=${DATA:-data}
+command -v blender >/dev/null || { echo "make_dataset: blender missing; run scripts/deps.sh dataset" >&2; exit 1; }
+mkdir -p "$DATA/logs"
+
+# one item: mode seed out spp
+item() {
+  mode=$1 seed=$2 out=$3 spp=$4
+  s5=$(printf %05d "$seed")
+  if [ "$mode" = denoise ]; then done_file=$out/seq_$s5/meta.json; else done_file=$out/view_$s5.json; fi
+  [ -f "$done_file" ] && return 0
+  log=$DATA/logs/${mode}_$(basename "$out")_$s5.log
+  if nice -n 10 blender -b --factory-startup --python host_tools/datagen/render.py -- \
+      "$mode" --seed "$seed" --out "$out" --size $SIZE --ref-spp "$spp" --threads $THREADS \
+      --focus-count 3 >"$log" 2>&1 && [ -f "$done_file" ]; then
+    echo "done $mode $out $s5"
+  else
+    echo "FAILED $mode $out $s5 (see $log)" >&2
+    return 1
+  fi
+}
+
+list() {  # emits "mode seed out spp" lines
+  i=0; while [ $i -lt "$TRAIN" ]; do echo "denoise $i $DATA/train 256"; i=$((i + 1)); done
+  i=0; while [ $i -lt "$EVAL" ]; do echo "denoise $((10000 + i)) $DATA/eval 1024"; i=$((i + 1)); done
+  i=0; while [ $i -lt "$FOCUS" ]; do echo "focus $i $DATA/focus_train 256"; i=$((i + 1)); done
+  i=0; while [ $i -lt "$FOCUS_EVAL" ]; do echo "focus $((10000 + i)) $DATA/focus_eval 1024"; i=$((i + 1)); done
+}
+
+rm -f "$DATA/logs/.failed"
+lane=0
+while [ $lane -lt "$JOBS" ]; do     # JOBS lanes, item n goes to lane n mod JOBS
+  ( list | awk -v j="$JOBS" -v l=$lane 'NR % j == l' | while read -r m s o p; do
+      item "$m" "$s" "$o" "$p" || echo x >>"$DATA/logs/.failed"
+    done ) &
+  lane=$((lane + 1))
+done
+wait
+if [ -f "$DATA/logs/.failed" ]; then
+  fail=$(wc -l <"$DATA/logs/.failed"); rm -f "$DATA/logs/.failed"
+  echo "make_dataset: $fail item(s) failed" >&2; exit 1
+fi
+echo "make_dataset: $(ls -d $DATA/train/seq_* 2>/dev/null | wc -l) train, $(ls -d $DATA/eval/seq_* 2>/dev/null | wc -l) eval sequences," \
+     "$(ls $DATA/focus_train/view_*_f*.exr 2>/dev/null | wc -l) + $(ls $DATA/focus_eval/view_*_f*.exr 2>/dev/null | wc -l) focus files"

@@ -1,0 +1,21 @@
+#!/bin/sh
+# Renders the committed test fixtures under tests/data/ (a few MB):
+#   tests/data/denoise/seq_<seed>/frame_000..007.exr   128x128, 1 spp input, 1024 spp reference
+#   tests/data/focus/view_<seed>_f<k>.exr              128x128, 1024 spp, 2 focus distances each
+# Usage: host_tools/datagen/make_fixtures.sh   (about 10 minutes on 2 cores)
+set -eu
+cd "$(dirname "$0")/../.."
+R="nice -n 10 blender -b --factory-startup --python host_tools/datagen/render.py --"
+log=${TMPDIR:-/tmp}/fovea_fixtures.log
+: > "$log"
+for spec in "9001 room" "9002 room" "9003 open"; do
+  set -- $spec
+  [ -f tests/data/denoise/seq_0$1/meta.json ] && continue
+  $R denoise --seed $1 --scene $2 --out tests/data/denoise --size 128 --frames 8 --ref-spp 1024 >>"$log" 2>&1
+done
+for spec in "9101 room" "9102 open" "9103 room"; do
+  set -- $spec
+  [ -f tests/data/focus/view_0$1.json ] && continue
+  $R focus --seed $1 --scene $2 --out tests/data/focus --size 128 --focus-count 2 --ref-spp 1024 >>"$log" 2>&1
+done
+du -sh tests/data/denoise tests/data/focus
