@@ -1,0 +1,293 @@
+/* fovea baseline: the classical denoisers (à-trous, SVGF) and the gather
+ * defocus blur over an EXR frame sequence, for comparison with the networks. */
+#include <errno.h>
+#include <glob.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/stat.h>
+
+#include "baselines/atrous.h"
+#include "baselines/gather_blur.h"
+#include "baselines/svgf.h"
+#include "commands.h"
+#include "io/exr.h"
+
+static const char *baseline_usage =
+    "usage: fovea baseline atrous|svgf|gather --frames 'GLOB' --out DIR\n"
+    "  Runs a classical baseline on every frame GLOB matches, in sorted order, and\n"
+    "  writes DIR/<frame basename> with the result as layer color.R/G/B (float32),\n"
+    "  keeping the input's fovea.* header attributes.  DIR is created if missing.\n"
+    "  atrous  edge-avoiding a-trous wavelets (Dammertz 2010), per frame; needs\n"
+    "          color, albedo, normal and depth layers\n"
+    "  svgf    SVGF-style spatio-temporal variance-guided filter; history is kept\n"
+    "          only where the G-buffer shows a static camera, so GLOB should match\n"
+    "          one sequence; same layers as atrous\n"
+    "  gather  depth-aware gather defocus blur of the all-in-focus color by depth.Z\n"
+    "          and the header's fovea.focus_distance, fovea.aperture_radius,\n"
+    "          fovea.focal_length_mm, fovea.sensor_width_mm\n"
+    "  Details: docs/baselines.md.\n";
+
+enum method { M_ATROUS, M_SVGF, M_GATHER };
+
+static int fail(const char *msg) {
+  fprintf(stderr, "fovea baseline: %s\n", msg);
+  return 1;
+}
+
+static const char *base_name(const char *path) {
+  const char *s = strrchr(path, '/');
+  return s ? s + 1 : path;
+}
+
+/* Expands the pattern into sorted paths (glob sorts unless told not to). */
+static int expand(const char *pattern, glob_t *g, fv_error *err) {
+  const int rc = glob(pattern, GLOB_ERR, NULL, g);
+  if (rc == GLOB_NOMATCH) {
+    fv_fail(err, FV_ERR_IO, "%s: no files match", pattern);
+    return -1;
+  }
+  if (rc != 0) {
+    fv_fail(err, FV_ERR_IO, "%s: cannot expand the pattern (%s)", pattern,
+            rc == GLOB_NOSPACE ? "out of memory" : "read error");
+    return -1;
+  }
+  return 0;
+}
+
+/* Outputs are named by input basename, so two inputs with one basename would
+ * overwrite each other's result. */
+static int check_unique_basenames(const glob_t *g, fv_error *err) {
+  for (size_t i = 0; i < g->gl_pathc; i++)
+    for (size_t j = i + 1; j < g->gl_pathc; j++)
+      if (!strcmp(base_name(g->gl_pathv[i]), base_name(g->gl_pathv[j]))) {
+        fv_fail(err, FV_ERR_ARG, "%s and %s: both would write %s", g->gl_pathv[i],
+                g->gl_pathv[j], base_name(g->gl_pathv[i]));
+        return -1;
+      }
+  return 0;
+}
+
+static int make_out_dir(const char *dir, fv_error *err) {
+  struct stat st;
+  if (stat(dir, &st) == 0) {
+    if (S_ISDIR(st.st_mode)) return 0;
+    fv_fail(err, FV_ERR_IO, "%s: exists and is not a directory", dir);
+    return -1;
+  }
+  if (mkdir(dir, 0777) != 0) {
+    fv_fail(err, FV_ERR_IO, "%s: cannot create directory: %s", dir, strerror(errno));
+    return -1;
+  }
+  return 0;
+}
+
+/* The three planes layer.A/B/C of img, or FV_ERR_FORMAT naming the file. */
+static fv_status get_layer(const fv_exr_image *img, const char *path, const char *layer,
+                           const char *const comp[3], const float *planes[3], fv_error *err) {
+  for (int k = 0; k < 3; k++) {
+    char name[256];
+    snprintf(name, sizeof name, "%s.%s", layer, comp[k]);
+    const int c = fv_exr_find_channel(img, name);
+    if (c < 0) return fv_fail(err, FV_ERR_FORMAT, "%s: no channel '%s'", path, name);
+    planes[k] = img->planes[c];
+  }
+  return FV_OK;
+}
+
+static const char *const RGB[3] = {"R", "G", "B"};
+static const char *const XYZ[3] = {"X", "Y", "Z"};
+
+static fv_status get_gbuffer(const fv_exr_image *img, const char *path, fv_gbuffer *g,
+                             fv_error *err) {
+  g->width = img->width;
+  g->height = img->height;
+  fv_status st = get_layer(img, path, "color", RGB, g->color, err);
+  if (!st) st = get_layer(img, path, "albedo", RGB, g->albedo, err);
+  if (!st) st = get_layer(img, path, "normal", XYZ, g->normal, err);
+  if (st) return st;
+  const int z = fv_exr_find_channel(img, "depth.Z");
+  if (z < 0) return fv_fail(err, FV_ERR_FORMAT, "%s: no channel 'depth.Z'", path);
+  g->depth = img->planes[z];
+  return FV_OK;
+}
+
+/* Buffers sized by the first frame and reused for the rest. */
+typedef struct run_ctx {
+  enum method method;
+  int width, height;
+  float *out, *scratch, *state;
+  fv_svgf_state svgf;
+} run_ctx;
+
+static fv_status ctx_alloc(run_ctx *c, int width, int height, fv_error *err) {
+  size_t scratch = 0, state = 0;
+  if (c->method == M_ATROUS) scratch = fv_atrous_scratch_floats(width, height);
+  if (c->method == M_SVGF) {
+    scratch = fv_svgf_scratch_floats(width, height);
+    state = fv_svgf_state_floats(width, height);
+  }
+  if (c->method == M_GATHER) scratch = fv_gather_scratch_floats(width, height);
+  const size_t n = (size_t)width * (size_t)height;
+  c->out = malloc(3 * n * sizeof(float));
+  c->scratch = malloc(scratch * sizeof(float));
+  c->state = state ? malloc(state * sizeof(float)) : NULL;
+  if (!c->out || !c->scratch || (state && !c->state) || !scratch)
+    return fv_fail(err, FV_ERR_NOMEM, "out of memory for %dx%d frames", width, height);
+  c->width = width;
+  c->height = height;
+  if (c->method == M_SVGF) return fv_svgf_state_init(&c->svgf, width, height, c->state, err);
+  return FV_OK;
+}
+
+static fv_status run_frame(run_ctx *c, const fv_exr_image *img, const char *path, fv_error *err) {
+  const size_t n = (size_t)img->width * (size_t)img->height;
+  float *const out[3] = {c->out, c->out + n, c->out + 2 * n};
+  if (c->method == M_GATHER) {
+    const float *color[3];
+    fv_status st = get_layer(img, path, "color", RGB, color, err);
+    if (st) return st;
+    const int z = fv_exr_find_channel(img, "depth.Z");
+    if (z < 0) return fv_fail(err, FV_ERR_FORMAT, "%s: no channel 'depth.Z'", path);
+    fv_thin_lens lens;
+    if ((st = fv_exr_float_attr(img, path, "fovea.focus_distance", &lens.focus_distance, err)) ||
+        (st = fv_exr_float_attr(img, path, "fovea.aperture_radius", &lens.aperture_radius, err)) ||
+        (st = fv_exr_float_attr(img, path, "fovea.focal_length_mm", &lens.focal_length_mm, err)) ||
+        (st = fv_exr_float_attr(img, path, "fovea.sensor_width_mm", &lens.sensor_width_mm, err)))
+      return st;
+    fv_gather_params p;
+    fv_gather_defaults(&p);
+    st = fv_gather_blur(img->width, img->height, color, img->planes[z], &lens, &p, c->scratch,
+                        out, err);
+    /* The library names the lens problem; say which frame had that lens. */
+    if (st == FV_ERR_ARG) {
+      char msg[sizeof err->msg];
+      snprintf(msg, sizeof msg, "%s", err->msg);
+      fv_fail(err, st, "%s: %s", path, msg);
+    }
+    return st;
+  }
+  fv_gbuffer g;
+  fv_status st = get_gbuffer(img, path, &g, err);
+  if (st) return st;
+  if (c->method == M_ATROUS) {
+    fv_atrous_params p;
+    fv_atrous_defaults(&p);
+    return fv_atrous(&g, &p, c->scratch, out, err);
+  }
+  fv_svgf_params p;
+  fv_svgf_defaults(&p);
+  return fv_svgf(&g, &p, &c->svgf, c->scratch, out, err);
+}
+
+/* The fovea.* header floats of the input, passed through to the output (the
+ * lens of a defocus frame, the exposure scale of a denoise frame). */
+static int fovea_attrs(const fv_exr_image *img, const char **names, double *values, int max) {
+  int k = 0;
+  for (int i = 0; i < img->num_float_attrs && k < max; i++)
+    if (!strncmp(img->float_attr_names[i], "fovea.", 6)) {
+      names[k] = img->float_attr_names[i];
+      values[k++] = img->float_attr_values[i];
+    }
+  return k;
+}
+
+static fv_status write_result(const run_ctx *c, const fv_exr_image *img, const char *in_path,
+                              const char *out_dir, char *out_path, size_t out_size,
+                              fv_error *err) {
+  const int len = snprintf(out_path, out_size, "%s/%s", out_dir, base_name(in_path));
+  if (len < 0 || (size_t)len >= out_size)
+    return fv_fail(err, FV_ERR_ARG, "%s/%s: path too long", out_dir, base_name(in_path));
+  struct stat a, b;
+  if (stat(in_path, &a) == 0 && stat(out_path, &b) == 0 && a.st_dev == b.st_dev &&
+      a.st_ino == b.st_ino)
+    return fv_fail(err, FV_ERR_ARG, "%s: output would overwrite its input", out_path);
+  const size_t n = (size_t)c->width * (size_t)c->height;
+  const char *const names[3] = {"color.R", "color.G", "color.B"};
+  const float *const planes[3] = {c->out, c->out + n, c->out + 2 * n};
+  enum { MAX_ATTRS = 64 };
+  const char *attr_names[MAX_ATTRS];
+  double attr_values[MAX_ATTRS];
+  fv_exr_write_options opt = {0};
+  opt.num_float_attrs = fovea_attrs(img, attr_names, attr_values, MAX_ATTRS);
+  opt.float_attr_names = attr_names;
+  opt.float_attr_values = attr_values;
+  return fv_exr_write(out_path, c->width, c->height, 3, names, planes, &opt, err);
+}
+
+static int parse_method(const char *s, enum method *m) {
+  if (!strcmp(s, "atrous")) *m = M_ATROUS;
+  else if (!strcmp(s, "svgf")) *m = M_SVGF;
+  else if (!strcmp(s, "gather")) *m = M_GATHER;
+  else return -1;
+  return 0;
+}
+
+int fv_cmd_baseline(int argc, char **argv) {
+  const char *frames = NULL, *out_dir = NULL, *method_name = NULL;
+  enum method method = M_ATROUS;
+  for (int i = 1; i < argc; i++) {
+    if (!strcmp(argv[i], "--help") || !strcmp(argv[i], "-h")) {
+      fputs(baseline_usage, stdout);
+      return 0;
+    } else if (!strcmp(argv[i], "--frames") && i + 1 < argc) {
+      frames = argv[++i];
+    } else if (!strcmp(argv[i], "--out") && i + 1 < argc) {
+      out_dir = argv[++i];
+    } else if (argv[i][0] != '-' && !method_name) {
+      method_name = argv[i];
+      if (parse_method(method_name, &method)) {
+        fprintf(stderr, "fovea baseline: unknown method '%s' (atrous, svgf, gather)\n",
+                method_name);
+        return 2;
+      }
+    } else {
+      fprintf(stderr, "fovea baseline: unexpected argument '%s'\n%s", argv[i], baseline_usage);
+      return 2;
+    }
+  }
+  if (!method_name || !frames || !out_dir) {
+    fprintf(stderr, "fovea baseline: %s\n%s",
+            !method_name ? "no method given" : !frames ? "--frames is required"
+                                                      : "--out is required",
+            baseline_usage);
+    return 2;
+  }
+
+  fv_error err = {0};
+  glob_t g;
+  if (expand(frames, &g, &err)) return fail(err.msg);
+  int rc = 0;
+  run_ctx c = {.method = method};
+  if (check_unique_basenames(&g, &err) || make_out_dir(out_dir, &err)) rc = fail(err.msg);
+  for (size_t i = 0; !rc && i < g.gl_pathc; i++) {
+    const char *path = g.gl_pathv[i];
+    fv_exr_image img;
+    if (fv_exr_read(path, &img, &err)) {
+      rc = fail(err.msg);
+      break;
+    }
+    fv_status st = FV_OK;
+    if (i == 0) st = ctx_alloc(&c, img.width, img.height, &err);
+    else if (img.width != c.width || img.height != c.height)
+      st = fv_fail(&err, FV_ERR_SHAPE, "%s: frame is %dx%d but %s is %dx%d", path, img.width,
+                   img.height, g.gl_pathv[0], c.width, c.height);
+    char out_path[4096];
+    if (!st) st = run_frame(&c, &img, path, &err);
+    if (!st) st = write_result(&c, &img, path, out_dir, out_path, sizeof out_path, &err);
+    fv_exr_free(&img);
+    if (st) {
+      rc = fail(err.msg);
+      break;
+    }
+    if (method == M_SVGF)
+      printf("%s  (%s)\n", out_path, c.svgf.camera_static ? "history kept" : "history reset");
+    else
+      printf("%s\n", out_path);
+  }
+  free(c.out);
+  free(c.scratch);
+  free(c.state);
+  globfree(&g);
+  return rc;
+}
