@@ -63,7 +63,8 @@ typedef struct fv_node {
   int outputs[FV_NODE_MAX_OUTPUTS];
   fv_attrs attrs;
   fv_activation act;               /* activation fused into this node */
-  char *act_name;                  /* name of the fused activation node */
+  fv_op act_op;                    /* operator of the fused activation node */
+  char *act_name;                  /* and its name */
   int dead;
   int64_t macs, params;
 } fv_node;

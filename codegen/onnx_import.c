@@ -189,6 +189,7 @@ static fv_status node_attrs(const fv_graph *g, const Onnx__NodeProto *np, fv_nod
     else if (!strcmp(k, "min") && n->op == FV_OP_CLIP) at->alpha = a->f;
     else if (!strcmp(k, "max") && n->op == FV_OP_CLIP) at->beta = a->f;
     else if (!strcmp(k, "axis")) at->axis = (int)a->i;
+    else if (!strcmp(k, "fmod")) ok = a->i == 0;
     else if (!strcmp(k, "blocksize")) at->block = (int)a->i;
     else if (!strcmp(k, "perm")) at->num_perm = attr_ints(a, at->perm, FV_IR_MAX_RANK);
     else if (!strcmp(k, "to")) at->to_dtype = a->i;
@@ -435,8 +436,8 @@ fv_status fv_onnx_load(const char *path, fv_graph *g, fv_error *err) {
   memset(g, 0, sizeof *g);
   g->path = strdup(path);
   if (!g->path) return fv_fail(err, FV_ERR_NOMEM, "%s: out of memory", path);
-  unsigned char *data;
-  size_t size;
+  unsigned char *data = NULL;
+  size_t size = 0;
   fv_status st = read_file(path, &data, &size, err);
   if (st) {
     fv_graph_free(g);

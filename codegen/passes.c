@@ -25,14 +25,49 @@ static int perm_is(const fv_node *n, const int *p) {
   return 1;
 }
 
+static void eliminate_dead(fv_graph *g) {
+  char *live = calloc((size_t)g->num_tensors + 1, 1);
+  if (!live) return;
+  for (int i = 0; i < g->num_outputs; i++) live[g->outputs[i]] = 1;
+  for (int i = g->num_nodes - 1; i >= 0; i--) {
+    fv_node *n = &g->nodes[i];
+    if (n->dead) continue;
+    int used = 0;
+    for (int k = 0; k < n->num_outputs; k++) used |= n->outputs[k] >= 0 && live[n->outputs[k]];
+    if (!used) { n->dead = 1; continue; }
+    for (int k = 0; k < n->num_inputs; k++)
+      if (n->inputs[k] >= 0) live[n->inputs[k]] = 1;
+  }
+  free(live);
+}
+
+static int is_reshape_like(fv_op op) {
+  return op == FV_OP_RESHAPE || op == FV_OP_FLATTEN || op == FV_OP_SQUEEZE || op == FV_OP_UNSQUEEZE;
+}
+
+/* reshape(reshape(x)) is reshape(x): dense tensors keep their element order. */
+static void collapse_reshape_chains(fv_graph *g) {
+  for (int i = 0; i < g->num_nodes; i++) {
+    fv_node *n = &g->nodes[i];
+    if (n->dead || !is_reshape_like(n->op)) continue;
+    int p = g->tensors[n->inputs[0]].producer;
+    while (p >= 0 && !g->nodes[p].dead && is_reshape_like(g->nodes[p].op)) {
+      n->inputs[0] = g->nodes[p].inputs[0];
+      p = g->tensors[n->inputs[0]].producer;
+    }
+  }
+}
+
 /* Reshape(4-D -> 6-D) -> Transpose -> Reshape(-> 4-D): the way PyTorch writes
  * pixel_unshuffle (and DepthToSpace/SpaceToDepth in other orders). */
 static void recognize_pixel_shuffle(fv_graph *g) {
+  collapse_reshape_chains(g);
+  eliminate_dead(g);
   static const int s2d_crd[6] = {0, 1, 3, 5, 2, 4}, s2d_dcr[6] = {0, 3, 5, 1, 2, 4};
   static const int d2s_crd[6] = {0, 1, 4, 2, 5, 3}, d2s_dcr[6] = {0, 3, 4, 1, 5, 2};
   for (int i = 0; i < g->num_nodes; i++) {
     fv_node *r1 = &g->nodes[i];
-    if (r1->dead || r1->op != FV_OP_RESHAPE) continue;
+    if (r1->dead || !is_reshape_like(r1->op)) continue;
     const fv_tensor *x = &g->tensors[r1->inputs[0]], *x6 = &g->tensors[r1->outputs[0]];
     int ti, ri;
     if (x->rank != 4 || x6->rank != 6 || x->data || !single_use(g, r1->outputs[0], &ti)) continue;
@@ -40,7 +75,7 @@ static void recognize_pixel_shuffle(fv_graph *g) {
     if (tr->op != FV_OP_TRANSPOSE || !single_use(g, tr->outputs[0], &ri)) continue;
     fv_node *r2 = &g->nodes[ri];
     const fv_tensor *y = &g->tensors[r2->outputs[0]];
-    if (r2->op != FV_OP_RESHAPE || y->rank != 4) continue;
+    if (!is_reshape_like(r2->op) || y->rank != 4) continue;
     const int64_t *d = x6->dims;
     fv_op op;
     fv_shuffle_order order;
@@ -155,27 +190,12 @@ static void fuse_activations(fv_graph *g) {
       continue;
     fv_node *act = &g->nodes[ai];
     conv->act = fv_node_activation(act);
+    conv->act_op = act->op;
     conv->act_name = strdup(act->name);
     conv->outputs[0] = act->outputs[0];
     g->tensors[act->outputs[0]].producer = i;
     act->dead = 1;
   }
-}
-
-static void eliminate_dead(fv_graph *g) {
-  char *live = calloc((size_t)g->num_tensors + 1, 1);
-  if (!live) return;
-  for (int i = 0; i < g->num_outputs; i++) live[g->outputs[i]] = 1;
-  for (int i = g->num_nodes - 1; i >= 0; i--) {
-    fv_node *n = &g->nodes[i];
-    if (n->dead) continue;
-    int used = 0;
-    for (int k = 0; k < n->num_outputs; k++) used |= n->outputs[k] >= 0 && live[n->outputs[k]];
-    if (!used) { n->dead = 1; continue; }
-    for (int k = 0; k < n->num_inputs; k++)
-      if (n->inputs[k] >= 0) live[n->inputs[k]] = 1;
-  }
-  free(live);
 }
 
 fv_status fv_graph_prepare(fv_graph *g, const fv_bind *bind, fv_error *err) {

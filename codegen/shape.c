@@ -79,6 +79,10 @@ static double fold_binary(fv_op op, double a, double b, int integer) {
   case FV_OP_MAX: return a > b ? a : b;
   case FV_OP_MIN: return a < b ? a : b;
   case FV_OP_POW: return pow(a, b);
+  case FV_OP_MOD: {  /* fmod = 0: the result takes the divisor's sign */
+    double r = b != 0 ? fmod(a, b) : 0;
+    return r != 0 && (r < 0) != (b < 0) ? r + b : r;
+  }
   default: return a;
   }
 }
@@ -86,14 +90,15 @@ static double fold_binary(fv_op op, double a, double b, int integer) {
 static int is_unary(fv_op op) {
   switch (op) {
   case FV_OP_RELU: case FV_OP_LEAKY_RELU: case FV_OP_ELU: case FV_OP_TANH: case FV_OP_SIGMOID:
-  case FV_OP_CLIP: case FV_OP_LOG: case FV_OP_EXP: case FV_OP_FLOOR: return 1;
+  case FV_OP_CLIP: case FV_OP_LOG: case FV_OP_EXP: case FV_OP_FLOOR: case FV_OP_ABS:
+  case FV_OP_SQRT: case FV_OP_NEG: return 1;
   default: return 0;
   }
 }
 static int is_binary(fv_op op) {
   switch (op) {
   case FV_OP_ADD: case FV_OP_SUB: case FV_OP_MUL: case FV_OP_DIV: case FV_OP_MAX: case FV_OP_MIN:
-  case FV_OP_POW: return 1;
+  case FV_OP_POW: case FV_OP_MOD: return 1;
   default: return 0;
   }
 }
@@ -110,6 +115,9 @@ fv_activation fv_node_activation(const fv_node *n) {
   case FV_OP_LOG: a.op = FV_UNARY_LOG; break;
   case FV_OP_EXP: a.op = FV_UNARY_EXP; break;
   case FV_OP_POW: a.op = FV_UNARY_POW; break;
+  case FV_OP_ABS: a.op = FV_UNARY_ABS; break;
+  case FV_OP_SQRT: a.op = FV_UNARY_SQRT; break;
+  case FV_OP_NEG: a.op = FV_UNARY_NEG; break;
   default: break;
   }
   return a;
@@ -280,16 +288,23 @@ static fv_status infer_slice(fv_graph *g, fv_node *n, fv_error *err) {
     if (axis < 0 || axis >= x->rank) return NODE_FAIL(FV_ERR_SHAPE, "axis out of range");
     int64_t dim = x->dims[axis], s = get_int(starts, k), e = get_int(ends, k);
     int64_t st = steps ? get_int(steps, k) : 1;
-    if (st <= 0) return NODE_FAIL(FV_ERR_UNSUPPORTED, "step %lld (supported: positive steps)", (long long)st);
+    if (st == 0) return NODE_FAIL(FV_ERR_SHAPE, "step 0");
     if (s < 0) s += dim;
     if (e < 0) e += dim;
-    s = s < 0 ? 0 : s > dim ? dim : s;
-    e = e < 0 ? 0 : e > dim ? dim : e;
+    if (st > 0) {
+      s = s < 0 ? 0 : s > dim ? dim : s;
+      e = e < 0 ? 0 : e > dim ? dim : e;
+    } else {  /* ONNX: backwards from start down to end, exclusive */
+      s = s < 0 ? 0 : s > dim - 1 ? dim - 1 : s;
+      e = e < -1 ? -1 : e > dim - 1 ? dim - 1 : e;
+    }
     start[axis] = s, step[axis] = st;
-    d[axis] = e > s ? (e - s + st - 1) / st : 0;
+    d[axis] = st > 0 ? (e > s ? (e - s + st - 1) / st : 0) : (s > e ? (s - e - st - 1) / -st : 0);
   }
   set_shape(y, x->rank, d);
   if (x->rank > 4 && !x->data) return NODE_FAIL(FV_ERR_UNSUPPORTED, "slicing a %d-D tensor", x->rank);
+  for (int i = 0; i < x->rank && !x->data; i++)
+    if (step[i] < 0) return NODE_FAIL(FV_ERR_UNSUPPORTED, "negative steps on activations");
   for (int i = 0; i < 4; i++) {
     int j = i - (4 - x->rank);
     n->attrs.slice_start[i] = j >= 0 ? start[j] : 0;
@@ -402,7 +417,20 @@ static fv_status infer_transpose(fv_graph *g, fv_node *n, fv_error *err) {
     d[i] = x->dims[at->perm[i]];
   }
   set_shape(y, x->rank, d);
-  if (x->data) return NODE_FAIL(FV_ERR_UNSUPPORTED, "transposing a constant");
+  if (!x->data) return FV_OK;
+  fv_status st = alloc_const(g, n, y, x->dtype, err);
+  if (st) return st;
+  size_t es = elem_size(x->dtype);
+  int64_t total = fv_tensor_count(y), xstride[FV_IR_MAX_RANK];
+  for (int i = x->rank - 1, stride = 1; i >= 0; i--) xstride[i] = stride, stride *= (int)x->dims[i];
+  for (int64_t i = 0; i < total; i++) {
+    int64_t rem = i, src = 0;
+    for (int k = x->rank - 1; k >= 0; k--) {
+      src += (rem % d[k]) * xstride[at->perm[k]];
+      rem /= d[k];
+    }
+    memcpy((char *)y->data + (size_t)i * es, (char *)x->data + (size_t)src * es, es);
+  }
   return FV_OK;
 }
 
@@ -582,6 +610,7 @@ static fv_status infer_node(fv_graph *g, int idx, fv_error *err) {
     fv_status st = broadcast(g, n, x, in_t(g, n, 1), y, err);
     if (st) return st;
     if (all_const) return fold_elementwise(g, n, err);
+    if (n->op == FV_OP_MOD) return NODE_FAIL(FV_ERR_UNSUPPORTED, "only on constants (shape arithmetic)");
     if (y->rank > 4) return NODE_FAIL(FV_ERR_UNSUPPORTED, "%d-D elementwise op", y->rank);
     return FV_OK;
   }

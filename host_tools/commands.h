@@ -5,9 +5,14 @@
 #ifndef FV_HOST_COMMANDS_H
 #define FV_HOST_COMMANDS_H
 
+#include <stdint.h>
+
 int fv_cmd_info(int argc, char **argv);
 int fv_cmd_run(int argc, char **argv);
 int fv_cmd_baseline(int argc, char **argv);
 int fv_cmd_compare(int argc, char **argv);
+
+/* "WxH" -> width, height; -1 when malformed. */
+int fv_parse_size(const char *s, int64_t *w, int64_t *h);
 
 #endif

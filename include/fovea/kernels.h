@@ -19,6 +19,9 @@ typedef enum fv_unary_op {
   FV_UNARY_LOG,
   FV_UNARY_EXP,
   FV_UNARY_POW,        /* x^alpha */
+  FV_UNARY_ABS,
+  FV_UNARY_SQRT,
+  FV_UNARY_NEG,
 } fv_unary_op;
 
 typedef struct fv_activation {

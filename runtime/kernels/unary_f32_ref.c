@@ -14,6 +14,9 @@ float fv_unary_f32(fv_activation act, float x) {
   case FV_UNARY_LOG: return logf(x);
   case FV_UNARY_EXP: return expf(x);
   case FV_UNARY_POW: return powf(x, act.alpha);
+  case FV_UNARY_ABS: return fabsf(x);
+  case FV_UNARY_SQRT: return sqrtf(x);
+  case FV_UNARY_NEG: return -x;
   }
   return x;
 }

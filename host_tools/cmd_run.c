@@ -1,0 +1,217 @@
+/* fovea run: a model on .npy tensors or on an EXR frame sequence. */
+#include <errno.h>
+#include <glob.h>
+#include <libgen.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/stat.h>
+#include <time.h>
+
+#include "commands.h"
+#include "io/npy.h"
+#include "model.h"
+
+#define MAX_INPUTS 32
+
+static const char *run_usage =
+    "usage: fovea run MODEL.onnx --precision fp32 --input NAME=FILE.npy ... --out DIR\n"
+    "       fovea run MODEL.onnx --precision fp32 --frames 'GLOB' --out DIR\n"
+    "  --precision P   fp32 (the float reference) or fp32-acc64 (convolutions accumulate in double)\n"
+    "  --input N=F     bind graph input N to a float32 .npy file; writes DIR/<output>.npy for every output;\n"
+    "                  recurrent state inputs not given start at zero\n"
+    "  --frames GLOB   run EXR frames in sorted order, carrying recurrent state; inputs bound to EXR\n"
+    "                  layers by the model's metadata; writes DIR/<frame name>.exr with the bound outputs\n"
+    "  --out DIR       output directory (created if missing)\n";
+
+static int fail(const char *msg) {
+  fprintf(stderr, "fovea run: %s\n", msg);
+  return 1;
+}
+
+static int make_dir(const char *dir) {
+  if (mkdir(dir, 0777) == 0 || errno == EEXIST) {
+    struct stat sb;
+    if (stat(dir, &sb) == 0 && S_ISDIR(sb.st_mode)) return 0;
+  }
+  fprintf(stderr, "fovea run: %s: cannot create output directory: %s\n", dir,
+          errno == EEXIST ? "not a directory" : strerror(errno));
+  return 1;
+}
+
+static double now_ms(void) {
+  struct timespec ts;
+  clock_gettime(CLOCK_MONOTONIC, &ts);
+  return ts.tv_sec * 1e3 + ts.tv_nsec * 1e-6;
+}
+
+static void sanitize_name(const char *name, char *out, size_t size) {
+  snprintf(out, size, "%s", name);
+  for (char *p = out; *p; p++)
+    if (*p == '/' || *p == '\\') *p = '_';
+}
+
+static int run_tensors(fv_host_model *m, fv_precision prec, int n, char **specs, const char *out_dir) {
+  fv_array arrays[MAX_INPUTS] = {0};
+  const char *names[MAX_INPUTS];
+  int64_t shapes[MAX_INPUTS][4];
+  fv_error err = {0};
+  int rc = 1;
+  char name_buf[MAX_INPUTS][256];
+  for (int i = 0; i < n; i++) {
+    char *eq = strchr(specs[i], '=');
+    if (!eq || eq == specs[i] || (size_t)(eq - specs[i]) >= sizeof name_buf[i]) {
+      fprintf(stderr, "fovea run: --input %s: expected NAME=FILE.npy\n", specs[i]);
+      goto done;
+    }
+    snprintf(name_buf[i], sizeof name_buf[i], "%.*s", (int)(eq - specs[i]), specs[i]);
+    names[i] = name_buf[i];
+    if (fv_npy_read(eq + 1, &arrays[i], &err)) {
+      fail(err.msg);
+      goto done;
+    }
+    if (arrays[i].rank > 4) {
+      fprintf(stderr, "fovea run: %s: rank %d (at most 4)\n", eq + 1, arrays[i].rank);
+      goto done;
+    }
+    for (int d = 0; d < 4; d++) {
+      int j = d - (4 - arrays[i].rank);
+      shapes[i][d] = j >= 0 ? arrays[i].dims[j] : 1;
+    }
+    int t = fv_graph_find_tensor(&m->graph, names[i]), is_input = 0;
+    for (int k = 0; k < m->graph.num_inputs; k++) is_input |= m->graph.inputs[k] == t;
+    if (!is_input) {
+      fprintf(stderr, "fovea run: %s: model has no input \"%s\"\n", m->graph.path, names[i]);
+      goto done;
+    }
+  }
+  fv_bind bind = {.num_shapes = n, .shape_names = names, .shapes = (const int64_t(*)[4])shapes};
+  if (fv_host_model_prepare(m, &bind, prec, &err)) {
+    fail(err.msg);
+    goto done;
+  }
+  for (int k = 0; k < m->graph.num_inputs; k++) {
+    int t = m->graph.inputs[k], given = -1;
+    for (int i = 0; i < n; i++)
+      if (!strcmp(names[i], m->graph.tensors[t].name)) given = i;
+    if (given < 0) {
+      if (fv_host_model_is_state_input(m, t)) continue;
+      fprintf(stderr, "fovea run: %s: input \"%s\" not given (use --input %s=FILE.npy)\n", m->graph.path,
+              m->graph.tensors[t].name, m->graph.tensors[t].name);
+      goto done;
+    }
+    if ((int64_t)fv_array_count(&arrays[given]) != fv_tensor_count(&m->graph.tensors[t])) {
+      fprintf(stderr, "fovea run: input \"%s\": %zu values, the model needs %lld\n", names[given],
+              fv_array_count(&arrays[given]), (long long)fv_tensor_count(&m->graph.tensors[t]));
+      goto done;
+    }
+    memcpy(fv_interp_buffer(&m->interp, t), arrays[given].data, fv_array_count(&arrays[given]) * sizeof(float));
+  }
+  if (fv_interp_run(&m->interp, &err)) {
+    fail(err.msg);
+    goto done;
+  }
+  if (make_dir(out_dir)) goto done;
+  for (int k = 0; k < m->graph.num_outputs; k++) {
+    const fv_tensor *t = &m->graph.tensors[m->graph.outputs[k]];
+    fv_array a = {.data = fv_interp_buffer(&m->interp, m->graph.outputs[k]), .rank = t->rank};
+    memcpy(a.dims, t->dims, sizeof(int64_t) * (size_t)t->rank);
+    char file[4096], base[256];
+    sanitize_name(t->name, base, sizeof base);
+    snprintf(file, sizeof file, "%s/%s.npy", out_dir, base);
+    if (fv_npy_write(file, &a, &err)) {
+      fail(err.msg);
+      goto done;
+    }
+  }
+  rc = 0;
+done:
+  for (int i = 0; i < n; i++) fv_array_free(&arrays[i]);
+  return rc;
+}
+
+static int run_frames(fv_host_model *m, fv_precision prec, const char *pattern, const char *out_dir) {
+  glob_t gl;
+  if (glob(pattern, 0, NULL, &gl) != 0 || gl.gl_pathc == 0) {
+    fprintf(stderr, "fovea run: %s: no frames match\n", pattern);
+    return 1;
+  }
+  fv_error err = {0};
+  int rc = 1;
+  double total_ms = 0;
+  if (make_dir(out_dir)) goto done;
+  for (size_t f = 0; f < gl.gl_pathc; f++) {
+    const char *path = gl.gl_pathv[f];
+    fv_exr_image img;
+    if (fv_exr_read(path, &img, &err)) {
+      fail(err.msg);
+      goto done;
+    }
+    fv_status st = FV_OK;
+    if (!m->prepared) {
+      fv_bind bind = {.height = img.height, .width = img.width};
+      st = fv_host_model_prepare(m, &bind, prec, &err);
+    }
+    if (!st) st = fv_host_model_bind_frame(m, path, &img, &err);
+    fv_exr_free(&img);
+    double t0 = now_ms();
+    if (!st) st = fv_interp_run(&m->interp, &err);
+    total_ms += now_ms() - t0;
+    char copy[4096], file[4096 + 256];
+    snprintf(copy, sizeof copy, "%s", path);
+    snprintf(file, sizeof file, "%s/%s", out_dir, basename(copy));
+    if (!st) st = fv_host_model_write_frame(m, file, &err);
+    if (st) {
+      fail(err.msg);
+      goto done;
+    }
+    fv_host_model_carry_state(m);
+  }
+  printf("%zu frames, %.1f ms/frame (%s reference)\n", gl.gl_pathc, total_ms / (double)gl.gl_pathc,
+         prec == FV_PRECISION_FP32 ? "fp32" : "fp32-acc64");
+  rc = 0;
+done:
+  globfree(&gl);
+  return rc;
+}
+
+int fv_cmd_run(int argc, char **argv) {
+  const char *model = NULL, *out = NULL, *frames = NULL, *precision = "fp32";
+  char *inputs[MAX_INPUTS];
+  int num_inputs = 0;
+  for (int i = 1; i < argc; i++) {
+    const char *a = argv[i];
+    int has_value = i + 1 < argc;
+    if (!strcmp(a, "--help") || !strcmp(a, "-h")) {
+      fputs(run_usage, stdout);
+      return 0;
+    } else if (!strcmp(a, "--precision") && has_value) precision = argv[++i];
+    else if (!strcmp(a, "--out") && has_value) out = argv[++i];
+    else if (!strcmp(a, "--frames") && has_value) frames = argv[++i];
+    else if (!strcmp(a, "--input") && has_value) {
+      if (num_inputs == MAX_INPUTS) return fail("too many --input options");
+      inputs[num_inputs++] = argv[++i];
+    } else if (a[0] != '-' && !model) model = a;
+    else {
+      fprintf(stderr, "fovea run: unexpected argument '%s'\n%s", a, run_usage);
+      return 2;
+    }
+  }
+  if (!model || !out || (!frames && !num_inputs) || (frames && num_inputs)) {
+    fputs(run_usage, stderr);
+    return 2;
+  }
+  fv_precision prec;
+  if (!strcmp(precision, "fp32")) prec = FV_PRECISION_FP32;
+  else if (!strcmp(precision, "fp32-acc64")) prec = FV_PRECISION_FP32_ACC64;
+  else {
+    fprintf(stderr, "fovea run: --precision %s is not supported (fp32, fp32-acc64)\n", precision);
+    return 2;
+  }
+  fv_host_model m;
+  fv_error err = {0};
+  if (fv_host_model_load(&m, model, &err)) return fail(err.msg);
+  int rc = frames ? run_frames(&m, prec, frames, out) : run_tensors(&m, prec, num_inputs, inputs, out);
+  fv_host_model_free(&m);
+  return rc;
+}

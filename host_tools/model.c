@@ -1,0 +1,133 @@
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "model.h"
+
+/* "fovea.bind.<tensor>" = "layer.C1,layer.C2,..." or "@attribute" */
+static fv_status parse_binding(const fv_graph *g, int tensor, fv_binding *b, fv_error *err) {
+  char key[600];
+  snprintf(key, sizeof key, "fovea.bind.%s", g->tensors[tensor].name);
+  const char *v = fv_graph_meta(g, key);
+  memset(b, 0, sizeof *b);
+  b->tensor = tensor;
+  if (!v) return FV_OK;
+  if (v[0] == '@') {
+    snprintf(b->attr, sizeof b->attr, "%s", v + 1);
+    return FV_OK;
+  }
+  const char *p = v;
+  while (*p) {
+    const char *comma = strchr(p, ',');
+    size_t len = comma ? (size_t)(comma - p) : strlen(p);
+    if (b->num_channels == FV_MAX_BIND_CHANNELS || len == 0 || len >= sizeof b->channels[0])
+      return fv_fail(err, FV_ERR_FORMAT, "%s: metadata %s: bad channel list \"%s\"", g->path, key, v);
+    memcpy(b->channels[b->num_channels], p, len);
+    b->channels[b->num_channels++][len] = 0;
+    p += len + (comma ? 1 : 0);
+  }
+  return FV_OK;
+}
+
+fv_status fv_host_model_load(fv_host_model *m, const char *path, fv_error *err) {
+  memset(m, 0, sizeof *m);
+  fv_status st = fv_onnx_load(path, &m->graph, err);
+  if (st) return st;
+  const fv_graph *g = &m->graph;
+  if (g->num_inputs > 32 || g->num_outputs > 32) {
+    fv_graph_free(&m->graph);
+    return fv_fail(err, FV_ERR_UNSUPPORTED, "%s: more than 32 inputs or outputs", path);
+  }
+  for (int i = 0; !st && i < g->num_inputs; i++) st = parse_binding(g, g->inputs[i], &m->inputs[m->num_inputs++], err);
+  for (int i = 0; !st && i < g->num_outputs; i++) st = parse_binding(g, g->outputs[i], &m->outputs[m->num_outputs++], err);
+  if (st) fv_graph_free(&m->graph);
+  return st;
+}
+
+fv_status fv_host_model_prepare(fv_host_model *m, const fv_bind *bind, fv_precision p, fv_error *err) {
+  if (m->prepared) return fv_fail(err, FV_ERR_ARG, "%s: already prepared", m->graph.path);
+  fv_status st = fv_graph_prepare(&m->graph, bind, err);
+  if (!st) st = fv_interp_init(&m->interp, &m->graph, p, err);
+  m->prepared = !st;
+  return st;
+}
+
+int fv_host_model_is_state_input(const fv_host_model *m, int tensor) {
+  for (int i = 0; i < m->graph.num_states; i++)
+    if (m->graph.states[i].input == tensor) return 1;
+  return 0;
+}
+
+void fv_host_model_carry_state(fv_host_model *m) {
+  for (int i = 0; i < m->graph.num_states; i++) {
+    const fv_state_pair *s = &m->graph.states[i];
+    size_t n = (size_t)fv_tensor_count(&m->graph.tensors[s->input]);
+    memcpy(fv_interp_buffer(&m->interp, s->input), fv_interp_buffer(&m->interp, s->output), n * sizeof(float));
+  }
+}
+
+void fv_host_model_reset_state(fv_host_model *m) {
+  for (int i = 0; i < m->graph.num_states; i++) {
+    int t = m->graph.states[i].input;
+    memset(fv_interp_buffer(&m->interp, t), 0, (size_t)fv_tensor_count(&m->graph.tensors[t]) * sizeof(float));
+  }
+}
+
+fv_status fv_host_model_bind_frame(fv_host_model *m, const char *path, const fv_exr_image *img, fv_error *err) {
+  for (int i = 0; i < m->num_inputs; i++) {
+    const fv_binding *b = &m->inputs[i];
+    const fv_tensor *t = &m->graph.tensors[b->tensor];
+    float *dst = fv_interp_buffer(&m->interp, b->tensor);
+    if (fv_host_model_is_state_input(m, b->tensor)) continue;
+    if (b->attr[0]) {
+      double v;
+      fv_status st = fv_exr_float_attr(img, path, b->attr, &v, err);
+      if (st) return st;
+      for (int64_t k = 0; k < fv_tensor_count(t); k++) dst[k] = (float)v;
+      continue;
+    }
+    if (!b->num_channels)
+      return fv_fail(err, FV_ERR_ARG, "%s: input \"%s\" is not bound to EXR layers; give it with --input", m->graph.path, t->name);
+    int64_t d[4];
+    fv_tensor_dims4(t, d);
+    if (d[1] != b->num_channels || d[2] != img->height || d[3] != img->width)
+      return fv_fail(err, FV_ERR_SHAPE, "%s: frame is %dx%d, input \"%s\" needs %lldx%lld with %lld channels", path,
+                     img->width, img->height, t->name, (long long)d[3], (long long)d[2], (long long)d[1]);
+    size_t plane = (size_t)img->width * img->height;
+    for (int c = 0; c < b->num_channels; c++) {
+      int k = fv_exr_find_channel(img, b->channels[c]);
+      if (k < 0) return fv_fail(err, FV_ERR_FORMAT, "%s: no channel \"%s\" (input \"%s\" needs it)", path, b->channels[c], t->name);
+      memcpy(dst + c * plane, img->planes[k], plane * sizeof(float));
+    }
+  }
+  return FV_OK;
+}
+
+fv_status fv_host_model_write_frame(fv_host_model *m, const char *path, fv_error *err) {
+  const char *names[64];
+  const float *planes[64];
+  int n = 0, width = 0, height = 0;
+  for (int i = 0; i < m->num_outputs; i++) {
+    const fv_binding *b = &m->outputs[i];
+    if (!b->num_channels) continue;
+    const fv_tensor *t = &m->graph.tensors[b->tensor];
+    int64_t d[4];
+    fv_tensor_dims4(t, d);
+    if (d[1] != b->num_channels || (width && (d[3] != width || d[2] != height)) || n + b->num_channels > 64)
+      return fv_fail(err, FV_ERR_SHAPE, "%s: output \"%s\" does not fit its binding", m->graph.path, t->name);
+    width = (int)d[3], height = (int)d[2];
+    const float *src = fv_interp_buffer(&m->interp, b->tensor);
+    for (int c = 0; c < b->num_channels; c++) {
+      names[n] = b->channels[c];
+      planes[n++] = src + (size_t)c * width * height;
+    }
+  }
+  if (!n) return fv_fail(err, FV_ERR_ARG, "%s: no output is bound to EXR layers", m->graph.path);
+  return fv_exr_write(path, width, height, n, names, planes, NULL, err);
+}
+
+void fv_host_model_free(fv_host_model *m) {
+  if (m->prepared) fv_interp_free(&m->interp);
+  fv_graph_free(&m->graph);
+  memset(m, 0, sizeof *m);
+}

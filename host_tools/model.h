@@ -1,0 +1,42 @@
+/* A model ready to run on the host: the prepared graph, its interpreter, and
+ * the bindings of its tensors to EXR channels and recurrent state. */
+#ifndef FV_HOST_MODEL_H
+#define FV_HOST_MODEL_H
+
+#include "../codegen/ir.h"
+#include "../quant/interp.h"
+#include "io/exr.h"
+
+#define FV_MAX_BIND_CHANNELS 16
+
+typedef struct fv_binding {
+  int tensor;
+  int num_channels;                        /* 0 with attr set: a header float */
+  char channels[FV_MAX_BIND_CHANNELS][64];
+  char attr[128];
+} fv_binding;
+
+typedef struct fv_host_model {
+  fv_graph graph;
+  fv_interp interp;
+  int prepared;
+  fv_binding inputs[32], outputs[32];
+  int num_inputs, num_outputs;
+} fv_host_model;
+
+fv_status fv_host_model_load(fv_host_model *m, const char *path, fv_error *err);
+/* Shapes the graph for a frame size or explicit input shapes and sets up the
+ * interpreter; recurrent states start at zero. */
+fv_status fv_host_model_prepare(fv_host_model *m, const fv_bind *bind, fv_precision p, fv_error *err);
+/* Copies each state output into its paired input (after a frame). */
+void fv_host_model_carry_state(fv_host_model *m);
+void fv_host_model_reset_state(fv_host_model *m);
+int fv_host_model_is_state_input(const fv_host_model *m, int tensor);
+/* Fills bound inputs from an EXR frame; every bound layer must be present at
+ * the model's size. */
+fv_status fv_host_model_bind_frame(fv_host_model *m, const char *path, const fv_exr_image *img, fv_error *err);
+/* Writes bound outputs as the channels of one EXR file. */
+fv_status fv_host_model_write_frame(fv_host_model *m, const char *path, fv_error *err);
+void fv_host_model_free(fv_host_model *m);
+
+#endif
