@@ -4,6 +4,7 @@
                                                             # unless models/<name>.pt exists
   /usr/bin/python3 host_tools/zoo/export.py rdae16 --init   # re-initialise (seeded) and export
   /usr/bin/python3 host_tools/zoo/export.py --check         # only re-check the .onnx files
+                                                            # (structure, and outputs vs the .pt)
 
 Writes models/<name>.onnx and models/<name>.pt; checks the graph with
 onnx.checker, that only supported ops appear, and the symbolic dims.
@@ -186,6 +187,8 @@ def main():
         pt_path = os.path.join(Z.MODELS_DIR, name + ".pt")
         if a.check:
             describe(onnx_path)
+            print(f"  onnx_ref vs torch (models/{name}.pt): max rel err "
+                  f"{verify(Z.load_zoo(name), onnx_path):.1e}")
             continue
         extra = {}
         if os.path.exists(pt_path) and not a.init:

@@ -1,0 +1,314 @@
+"""Train zoo models on CPU and export them.
+
+  /usr/bin/python3 host_tools/zoo/train.py rdae16 --minutes 10 [--data data/train]
+  /usr/bin/python3 host_tools/zoo/train.py deepfocus --minutes 8 [--data data/focus_train]
+
+Denoisers (rdae*, unet*): 7-frame windows of the 8-frame sequences, random
+crops, flips/transposes (normals adjusted), sequences played backwards with
+probability 1/2, and extra camera freezes (a frame repeated) with
+probability 0.1 per frame.  Loss per frame, in log1p space:
+  0.8 * L1(out, ref) + 0.1 * L1(LoG(out), LoG(ref)) + 0.1 * L1(d/dt out, d/dt ref)
+with LoG a 9x9 Laplacian of Gaussian (sigma 1.5) and d/dt the frame difference,
+weighted over the 7 frames by [0.011, 0.044, 0.135, 0.325, 0.607, 0.882, 1.0]
+(later frames count more).  Recurrent states start at zero.
+
+DeepFocus: random crops of the views; loss L1 + 0.5 * L1 of x/y gradients in
+log1p space, on the crop minus an 8 px margin (blur reaches outside a crop).
+
+Adam (lr 1e-3 -> cosine to 5e-5, betas 0.9/0.99), time-budgeted: it trains for
+--minutes of wall time, then saves models/<name>.pt and exports
+models/<name>.onnx (export.py, with the onnx_ref check).  The log goes to
+stdout; pass --log to also write a JSON history.
+"""
+import argparse
+import json
+import math
+import os
+import random
+import sys
+import time
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, HERE)
+import data as D  # noqa: E402
+import export as E  # noqa: E402
+import models as Z  # noqa: E402
+
+FRAME_WEIGHTS = [0.011, 0.044, 0.135, 0.325, 0.607, 0.882, 1.0]
+
+
+def log_kernel(n=9, sigma=1.5):
+    x = torch.arange(n, dtype=torch.float32) - (n - 1) / 2
+    yy, xx = torch.meshgrid(x, x, indexing="ij")
+    r2 = xx ** 2 + yy ** 2
+    k = (r2 - 2 * sigma ** 2) / sigma ** 4 * torch.exp(-r2 / (2 * sigma ** 2))
+    k = k - k.mean()
+    return (k / k.abs().sum()).view(1, 1, n, n)
+
+
+LOG_K = log_kernel()
+
+
+def laplacian(x):
+    n, c, h, w = x.shape
+    y = F.conv2d(x.reshape(n * c, 1, h, w), LOG_K, padding=LOG_K.shape[-1] // 2)
+    return y.view(n, c, h, w)
+
+
+def tlog(x):
+    return torch.log1p(torch.clamp(x, min=0))
+
+
+# --- denoiser data ---------------------------------------------------------------
+
+class SequenceSampler:
+    """Random training windows from a list of sequence dicts (numpy [T,C,H,W])."""
+
+    def __init__(self, seqs, frames=7, crop=64, freeze_prob=0.1, seed=0):
+        self.seqs, self.frames, self.crop, self.freeze = seqs, frames, crop, freeze_prob
+        self.rng = random.Random(seed)
+
+    def one(self):
+        r = self.rng
+        s = self.seqs[r.randrange(len(self.seqs))]
+        T, _, H, W = s["color"].shape
+        t0 = r.randrange(T - self.frames + 1)
+        idx = list(range(t0, t0 + self.frames))
+        if r.random() < 0.5:
+            idx = idx[::-1]                               # play backwards
+        for k in range(1, len(idx)):                      # extra camera freezes
+            if r.random() < self.freeze:
+                idx[k] = idx[k - 1]
+        c = self.crop
+        y, x = r.randrange(H - c + 1), r.randrange(W - c + 1)
+        out = {k: v[idx, :, y:y + c, x:x + c].copy() for k, v in s.items()}
+        if r.random() < 0.5:                              # horizontal flip: normal.X -> -X
+            out = {k: v[..., ::-1] for k, v in out.items()}
+            out["normal"][:, 0] *= -1
+        if r.random() < 0.5:                              # vertical flip: normal.Y -> -Y
+            out = {k: v[..., ::-1, :] for k, v in out.items()}
+            out["normal"][:, 1] *= -1
+        if r.random() < 0.5:                              # transpose: swap X and Y
+            out = {k: np.swapaxes(v, -1, -2) for k, v in out.items()}
+            out["normal"] = out["normal"][:, [1, 0, 2]]
+        if r.random() < 0.3:                              # exposure jitter (linear, so exact)
+            e = math.exp(r.uniform(-1.0, 1.0))
+            out["color"] = out["color"] * e
+            out["reference"] = out["reference"] * e
+        return {k: np.ascontiguousarray(v) for k, v in out.items()}
+
+    def batch(self, n):
+        items = [self.one() for _ in range(n)]
+        # -> dict of [T, N, C, h, w] tensors
+        return {k: torch.from_numpy(np.stack([it[k] for it in items], 1)) for k in items[0]}
+
+
+def run_sequence(model, b):
+    """b: dict of [T,N,C,H,W]; returns outputs [T,N,3,H,W]."""
+    T, N, _, H, W = b["color"].shape
+    states = model.zero_states(N, H, W)
+    outs = []
+    for t in range(T):
+        o = model(b["color"][t], b["albedo"][t], b["normal"][t], b["depth"][t], b["roughness"][t], *states)
+        outs.append(o[0])
+        states = list(o[1:])
+    return torch.stack(outs, 0)
+
+
+def denoise_loss(out, ref, weights):
+    lo, lr = tlog(out), tlog(ref)
+    T = out.shape[0]
+    total, parts = 0.0, np.zeros(3)
+    wsum = sum(weights[:T])
+    for t in range(T):
+        ls = (lo[t] - lr[t]).abs().mean()
+        lg = (laplacian(lo[t]) - laplacian(lr[t])).abs().mean()
+        lt = ((lo[t] - lo[t - 1]) - (lr[t] - lr[t - 1])).abs().mean() if t > 0 else torch.zeros(())
+        l = 0.8 * ls + 0.1 * lg + 0.1 * lt
+        total = total + weights[t] * l
+        parts += weights[t] * np.array([ls.item(), lg.item(), lt.item()])
+    return total / wsum, parts / wsum
+
+
+def evaluate_denoiser(model, seqs):
+    """Full-frame metrics (metrics.py) on sequences; returns a summary dict."""
+    import metrics as M
+    res = []
+    model.eval()
+    with torch.no_grad():
+        for s in seqs:
+            b = {k: torch.from_numpy(v[:, None]) for k, v in s.items()}
+            out = run_sequence(model, b)[:, 0].numpy()
+            res.append(M.sequence_metrics(out, s["reference"]))
+    model.train()
+    return dict(final_psnr=float(np.mean([r["final"]["psnr"] for r in res])),
+                final_rmse=float(np.mean([r["final"]["rmse"] for r in res])),
+                mean_psnr=float(np.mean([r["mean_psnr"] for r in res])),
+                temporal=float(np.mean([r["mean_temporal"] for r in res])))
+
+
+# --- DeepFocus data ------------------------------------------------------------------
+
+class FocusSampler:
+    def __init__(self, views, crop=64, seed=0):
+        self.views, self.crop = views, crop
+        self.rng = random.Random(seed)
+
+    def one(self):
+        r = self.rng
+        v = self.views[r.randrange(len(self.views))]
+        _, H, W = v["color"].shape
+        c = self.crop
+        y, x = 2 * r.randrange((H - c) // 2 + 1), 2 * r.randrange((W - c) // 2 + 1)
+        out = {k: v[k][:, y:y + c, x:x + c] for k in ("color", "depth", "reference")}
+        if r.random() < 0.5:
+            out = {k: a[..., ::-1] for k, a in out.items()}
+        if r.random() < 0.5:
+            out = {k: a[..., ::-1, :] for k, a in out.items()}
+        if r.random() < 0.5:
+            out = {k: np.swapaxes(a, -1, -2) for k, a in out.items()}
+        e = math.exp(r.uniform(-0.7, 0.7)) if r.random() < 0.3 else 1.0
+        out = {k: np.ascontiguousarray(a) for k, a in out.items()}
+        out["color"] = out["color"] * e
+        out["reference"] = out["reference"] * e
+        out["focus"] = np.full((1, 1, 1), v["focus"], np.float32)
+        out["aperture"] = np.full((1, 1, 1), v["aperture"], np.float32)
+        return out
+
+    def batch(self, n):
+        items = [self.one() for _ in range(n)]
+        return {k: torch.from_numpy(np.stack([it[k] for it in items], 0)) for k in items[0]}
+
+
+def focus_loss(out, ref, margin=8):
+    m = margin
+    lo, lr = tlog(out)[..., m:-m, m:-m], tlog(ref)[..., m:-m, m:-m]
+    l1 = (lo - lr).abs().mean()
+    gx = ((lo[..., 1:] - lo[..., :-1]) - (lr[..., 1:] - lr[..., :-1])).abs().mean()
+    gy = ((lo[..., 1:, :] - lo[..., :-1, :]) - (lr[..., 1:, :] - lr[..., :-1, :])).abs().mean()
+    return l1 + 0.5 * (gx + gy), np.array([l1.item(), gx.item() + gy.item()])
+
+
+def evaluate_focus(model, views):
+    import metrics as M
+    ps, rs, ps_in = [], [], []
+    model.eval()
+    with torch.no_grad():
+        for v in views:
+            t = lambda a: torch.from_numpy(np.asarray(a, np.float32))[None]
+            out = model(t(v["color"]), t(v["depth"]), torch.full((1, 1, 1, 1), v["focus"]),
+                        torch.full((1, 1, 1, 1), v["aperture"]))[0].numpy()
+            ps.append(M.psnr(out, v["reference"]))
+            rs.append(M.rmse(out, v["reference"]))
+            ps_in.append(M.psnr(v["color"], v["reference"]))
+    model.train()
+    return dict(psnr=float(np.mean(ps)), rmse=float(np.mean(rs)), psnr_input=float(np.mean(ps_in)))
+
+
+# --- main ------------------------------------------------------------------------------
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("name", choices=list(Z.ZOO))
+    ap.add_argument("--data", default=None)
+    ap.add_argument("--val", default=None, help="validation set (default: tests/data fixtures)")
+    ap.add_argument("--minutes", type=float, default=10)
+    ap.add_argument("--batch", type=int, default=None)
+    ap.add_argument("--crop", type=int, default=64)
+    ap.add_argument("--lr", type=float, default=1e-3)
+    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--max-seqs", type=int, default=0)
+    ap.add_argument("--log", default=None)
+    ap.add_argument("--no-export", action="store_true")
+    ap.add_argument("--resume", action="store_true", help="start from models/<name>.pt")
+    ap.add_argument("--out-dir", default=Z.MODELS_DIR, help="where <name>.pt/.onnx go")
+    a = ap.parse_args()
+    torch.set_num_threads(a.threads)
+    torch.manual_seed(a.seed)
+    family, _ = Z.ZOO[a.name]
+    focus = family == "deepfocus"
+    droot = a.data or os.path.join(D.ROOT, "data", "focus_train" if focus else "train")
+    vroot = a.val or os.path.join(D.ROOT, "tests", "data", "focus" if focus else "denoise")
+    t_load = time.time()
+    if focus:
+        train = [D.load_focus_view(p) for p in D.list_focus_views(droot)]
+        val = [D.load_focus_view(p) for p in D.list_focus_views(vroot)]
+        sampler = FocusSampler(train, a.crop, a.seed)
+        batch = a.batch or 8
+    else:
+        dirs = D.list_sequences(droot)
+        if a.max_seqs:
+            dirs = dirs[:a.max_seqs]
+        train = [D.load_sequence(d) for d in dirs]
+        val = [D.load_sequence(d, use_cache=False) for d in D.list_sequences(vroot)]
+        sampler = SequenceSampler(train, 7, a.crop, 0.1, a.seed)
+        batch = a.batch or 4
+    if not train:
+        raise SystemExit(f"no training data under {droot}")
+    print(f"[train] {a.name}: {len(train)} training items from {droot}, {len(val)} validation from "
+          f"{vroot} (loaded in {time.time() - t_load:.1f}s)", flush=True)
+
+    model = Z.load_zoo(a.name) if a.resume else Z.build_zoo(a.name)
+    model.train()
+    opt = torch.optim.Adam(model.parameters(), lr=a.lr, betas=(0.9, 0.99))
+    budget = a.minutes * 60.0
+    t0 = time.time()
+    hist, step, ema = [], 0, None
+    next_eval = 0.0
+    evaluate = evaluate_focus if focus else evaluate_denoiser
+    best = None
+    while True:
+        el = time.time() - t0
+        if el >= budget:
+            break
+        lr = 5e-5 + 0.5 * (a.lr - 5e-5) * (1 + math.cos(math.pi * min(el / budget, 1.0)))
+        for g in opt.param_groups:
+            g["lr"] = lr
+        b = sampler.batch(batch)
+        if focus:
+            out = model(b["color"], b["depth"], b["focus"], b["aperture"])
+            loss, parts = focus_loss(out, b["reference"])
+        else:
+            out = run_sequence(model, b)
+            loss, parts = denoise_loss(out, b["reference"], FRAME_WEIGHTS)
+        opt.zero_grad()
+        loss.backward()
+        torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)
+        opt.step()
+        step += 1
+        ema = loss.item() if ema is None else 0.95 * ema + 0.05 * loss.item()
+        if step % 20 == 0:
+            print(f"[train] {a.name} step {step} t {el:.0f}s lr {lr:.2e} loss {ema:.4f} "
+                  f"parts {' '.join(f'{p:.4f}' for p in parts)}", flush=True)
+        if val and el >= next_eval:
+            ev = evaluate(model, val)
+            ev.update(step=step, t=round(el, 1), loss=ema)
+            hist.append(ev)
+            print(f"[eval] {a.name} {json.dumps(ev)}", flush=True)
+            next_eval = el + max(60.0, budget / 8)
+    ev = evaluate(model, val) if val else {}
+    ev.update(step=step, t=round(time.time() - t0, 1), loss=ema)
+    hist.append(ev)
+    print(f"[eval] {a.name} final {json.dumps(ev)}", flush=True)
+    info = dict(trained=f"{step} steps, {a.minutes} min, batch {batch}, crop {a.crop}, "
+                        f"{len(train)} items from {os.path.relpath(droot, D.ROOT)}",
+                history=hist)
+    pt = os.path.join(a.out_dir, a.name + ".pt")
+    Z.save_zoo(a.name, model.eval(), path=pt, extra=info)
+    if a.log:
+        with open(a.log, "w") as f:
+            json.dump(dict(name=a.name, args=vars(a), history=hist), f, indent=1)
+    if not a.no_export:
+        path = os.path.join(a.out_dir, a.name + ".onnx")
+        m = Z.load_zoo(a.name, pt)
+        E.export(m, path, a.name, {"fovea.zoo_trained": info["trained"]})
+        print(f"[train] exported {path}; onnx_ref check max rel err {E.verify(m, path):.1e}", flush=True)
+
+
+if __name__ == "__main__":
+    main()
