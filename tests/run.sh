@@ -15,8 +15,8 @@ run_suite() {  # name, command...
   local out=$log/${name//\//_}.log
   "$@" >"$out" 2>&1; local rc=$?
   local p f
-  p=$(grep -Eo '^\[  PASSED  \] [0-9]+' "$out" | awk '{s+=$NF} END{print s+0}')
-  f=$(grep -Eo '^\[  FAILED  \] [0-9]+' "$out" | awk '{s+=$NF} END{print s+0}')
+  p=$(grep -Eo '\[  PASSED  \] [0-9]+' "$out" | awk '{s+=$NF} END{print s+0}')
+  f=$(grep -Eo '\[  FAILED  \] [0-9]+' "$out" | awk '{s+=$NF} END{print s+0}')
   if [ "$rc" -ne 0 ] && [ "$f" -eq 0 ]; then f=1; fi
   total_pass=$((total_pass + p)); total_fail=$((total_fail + f))
   printf '%-44s %4d passed %4d failed\n' "$name" "$p" "$f"
