@@ -5,7 +5,7 @@ set -eu
 core="build-essential pkg-config libopenexr-dev libgpiod-dev libprotobuf-c-dev protobuf-c-compiler
  libcmocka-dev python3-torch python3-onnx python3-numpy python3-matplotlib
  gcc-aarch64-linux-gnu libc6-dev-arm64-cross gcc-arm-linux-gnueabihf libc6-dev-armhf-cross
- qemu-user clang valgrind"
+ qemu-user clang valgrind qemu-system-arm kmod cpio"
 foreign="libcmocka-dev:arm64 libcmocka-dev:armhf"
 dataset="blender python3-openimageio openimageio-tools openexr"
 bench="libxnnpack-dev libpthreadpool-dev libcpuinfo-dev nodejs npm"
