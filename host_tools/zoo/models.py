@@ -193,8 +193,8 @@ class _D2S(torch.autograd.Function):
 
 
 # CoC map: coc = COC_SCALE * aperture_radius[m] * |1/depth - 1/focus| [1/m].
-# With the zoo's camera (docs/dataset.md) the blur radius in pixels at 128 px is
-# about 1.6 * coc, so the map is ~0..6 on the training data.
+# With the zoo's camera (docs/dataset.md: 20 mm lens, 14 mm sensor, r 4-16 mm)
+# the thin-lens blur radius in pixels at 128 px wide is 183 * r * |dD| = 1.83 * coc.
 COC_SCALE = 100.0
 MIN_DEPTH = 0.05
 
