@@ -122,19 +122,19 @@ static void run_node(fv_interp *in, const fv_node *n, float *y) {
     for (int k = 0; k < n->num_inputs; k++) {
       int64_t d[4];
       fv_tensor_dims4(&g->tensors[n->inputs[k]], d);
-      fv_concat_part_f32_ref(fv_interp_buffer(in, n->inputs[k]), d, axis, off, y, yd);
+      fv_concat_part_ref(fv_interp_buffer(in, n->inputs[k]), d, axis, off, y, yd, sizeof *y);
       off += d[axis];
     }
     break;
   }
   case FV_OP_SPACE_TO_DEPTH:
-    fv_space_to_depth_f32_ref(n->attrs.order, n->attrs.block, (int)xd[1], (int)xd[2], (int)xd[3], x, y);
+    fv_space_to_depth_ref(n->attrs.order, n->attrs.block, (int)xd[1], (int)xd[2], (int)xd[3], sizeof *y, x, y);
     break;
   case FV_OP_DEPTH_TO_SPACE:
-    fv_depth_to_space_f32_ref(n->attrs.order, n->attrs.block, (int)xd[1], (int)xd[2], (int)xd[3], x, y);
+    fv_depth_to_space_ref(n->attrs.order, n->attrs.block, (int)xd[1], (int)xd[2], (int)xd[3], sizeof *y, x, y);
     break;
-  case FV_OP_SLICE: fv_slice_f32_ref(x, xd, n->attrs.slice_start, n->attrs.slice_step, y, yd); break;
-  case FV_OP_PAD: fv_pad_f32_ref(x, xd, n->attrs.pad_before, n->attrs.pad_value, y, yd); break;
+  case FV_OP_SLICE: fv_slice_ref(x, xd, n->attrs.slice_start, n->attrs.slice_step, y, yd, sizeof *y); break;
+  case FV_OP_PAD: fv_pad_ref(x, xd, n->attrs.pad_before, &n->attrs.pad_value, y, yd, sizeof *y); break;
   case FV_OP_IDENTITY: memcpy(y, x, (size_t)fv_tensor_count(yt) * sizeof *y); break;
   case FV_OP_ADD: case FV_OP_SUB: case FV_OP_MUL: case FV_OP_DIV: case FV_OP_MAX: case FV_OP_MIN:
     run_binary(in, n, x, xd, y, yd);

@@ -89,24 +89,26 @@ typedef struct fv_resize_params {
 
 void fv_resize_f32_ref(const fv_resize_params *p, const float *x, float *y);
 
+/* Data movement works for any element type: elem is its size in bytes. */
+
 /* Pixel (un)shuffle.  DCR: channel index (by*b + bx)*C + c (ONNX default);
  * CRD: c*b*b + by*b + bx (PyTorch pixel_shuffle / pixel_unshuffle). */
 typedef enum fv_shuffle_order { FV_SHUFFLE_DCR, FV_SHUFFLE_CRD } fv_shuffle_order;
-void fv_space_to_depth_f32_ref(fv_shuffle_order order, int block, int c, int h, int w,
-                               const float *x, float *y);  /* y: [c*b*b][h/b][w/b] */
-void fv_depth_to_space_f32_ref(fv_shuffle_order order, int block, int c, int h, int w,
-                               const float *x, float *y);  /* x: [c][h][w], y: [c/(b*b)][h*b][w*b] */
+void fv_space_to_depth_ref(fv_shuffle_order order, int block, int c, int h, int w, size_t elem,
+                           const void *x, void *y);  /* y: [c*b*b][h/b][w/b] */
+void fv_depth_to_space_ref(fv_shuffle_order order, int block, int c, int h, int w, size_t elem,
+                           const void *x, void *y);  /* x: [c][h][w], y: [c/(b*b)][h*b][w*b] */
 
 /* Copies x (dims x_dims) into y at offset `offset` along `axis` of y_dims (4-D). */
-void fv_concat_part_f32_ref(const float *x, const int64_t x_dims[4], int axis,
-                            int64_t offset, float *y, const int64_t y_dims[4]);
+void fv_concat_part_ref(const void *x, const int64_t x_dims[4], int axis, int64_t offset,
+                        void *y, const int64_t y_dims[4], size_t elem);
 
 /* y[i] = x[start + i*step] per axis (4-D, positive steps). */
-void fv_slice_f32_ref(const float *x, const int64_t x_dims[4], const int64_t start[4],
-                      const int64_t step[4], float *y, const int64_t y_dims[4]);
+void fv_slice_ref(const void *x, const int64_t x_dims[4], const int64_t start[4],
+                  const int64_t step[4], void *y, const int64_t y_dims[4], size_t elem);
 
-/* Constant padding: y_dims = x_dims + before + after (4-D, non-negative pads). */
-void fv_pad_f32_ref(const float *x, const int64_t x_dims[4], const int64_t before[4],
-                    float value, float *y, const int64_t y_dims[4]);
+/* Constant padding with the element *value: y_dims = x_dims + before + after. */
+void fv_pad_ref(const void *x, const int64_t x_dims[4], const int64_t before[4],
+                const void *value, void *y, const int64_t y_dims[4], size_t elem);
 
 #endif

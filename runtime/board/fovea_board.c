@@ -336,6 +336,7 @@ typedef struct source {
   size_t buf_size;
   int npy_float;             /* --npy frames are float32 tensors, loaded straight into input 0 */
   long reopens, dropped;
+  int failures;              /* capture failures since the last good frame */
 } source;
 
 typedef struct frame {
@@ -482,15 +483,23 @@ static void source_close(source *s) {
 /* Outcome of getting one frame. */
 typedef enum { GOT_FRAME, GOT_END, GOT_STOP, GOT_ERROR } got;
 
-/* Closes and reopens the camera after a timeout, disconnect or stream error,
- * up to --retries times in a row.  Returns 0 when streaming again. */
+/* Closes and reopens the camera after a timeout, disconnect or stream error.
+ * s->failures counts failures since the last good frame, across reopens, so a
+ * camera that reopens but never delivers still runs out of --retries.
+ * Returns 0 when streaming again. */
 static int reopen(source *s, const char *why, profile *prof, long index, const fv_model *m, void *context) {
   const options *o = s->o;
   const fv_frame_desc before = s->cap.desc;
-  for (int attempt = 1; attempt <= o->retries && !stop_requested; attempt++) {
+  while (!stop_requested) {
+    if (s->failures >= o->retries) {
+      fprintf(stderr, "fovea-board: %s: giving up after %s: %d reopen%s without a frame\n", o->v4l2, why, s->failures,
+              s->failures == 1 ? "" : "s");
+      return -1;
+    }
+    int attempt = ++s->failures;
     fv_v4l2_close(&s->cap);
     /* back off: a disconnected device needs a moment to come back */
-    struct timespec ts = {.tv_sec = 0, .tv_nsec = 200000000L * (attempt < 5 ? attempt : 5)};
+    struct timespec ts = {.tv_sec = 0, .tv_nsec = 200000000L * (attempt < 4 ? attempt : 4)};
     nanosleep(&ts, NULL);
     fv_error err;
     if (fv_v4l2_open(&s->cap, o->v4l2, &s->cfg, &err) != FV_OK) {
@@ -511,7 +520,6 @@ static int reopen(source *s, const char *why, profile *prof, long index, const f
     prof_instant(prof, "reopen", now_ns(), index);
     return 0;
   }
-  fprintf(stderr, "fovea-board: %s: giving up after %s and %d reopen attempt%s\n", o->v4l2, why, o->retries, o->retries == 1 ? "" : "s");
   return -1;
 }
 
@@ -522,6 +530,7 @@ static got next_camera(source *s, frame *f, profile *prof, long index, const fv_
     fv_v4l2_frame vf;
     fv_error err;
     if (fv_v4l2_next(&s->cap, s->o->timeout_ms, &vf, &err) == FV_OK) {
+      s->failures = 0;
       *f = (frame){.desc = &s->cap.desc, .data = vf.data, .bytes = vf.bytes, .sequence = vf.sequence, .timestamp_ns = vf.timestamp_ns};
       return GOT_FRAME;
     }
@@ -534,7 +543,7 @@ static got next_camera(source *s, frame *f, profile *prof, long index, const fv_
       continue;
     }
     fprintf(stderr, "fovea-board: %s\n", err.msg);
-    if (reopen(s, fv_v4l2_fault_name(kind), prof, index, m, context)) return GOT_ERROR;
+    if (reopen(s, fv_v4l2_fault_name(kind), prof, index, m, context)) return stop_requested ? GOT_STOP : GOT_ERROR;
     bad_in_a_row = 0;
   }
 }

@@ -148,15 +148,15 @@ static void test_shuffles_invert_each_other(void **state) {
   size_t n = (size_t)c * h * w;
   float *x = random_buf(n), *s = malloc(n * sizeof *s), *r = malloc(n * sizeof *r);
   for (int order = 0; order < 2; order++) {
-    fv_space_to_depth_f32_ref((fv_shuffle_order)order, b, c, h, w, x, s);
-    fv_depth_to_space_f32_ref((fv_shuffle_order)order, b, c * b * b, h / b, w / b, s, r);
+    fv_space_to_depth_ref((fv_shuffle_order)order, b, c, h, w, sizeof *x, x, s);
+    fv_depth_to_space_ref((fv_shuffle_order)order, b, c * b * b, h / b, w / b, sizeof *x, s, r);
     assert_memory_equal(x, r, n * sizeof *x);
   }
   /* ONNX SpaceToDepth (DCR): out[(by*b + bx)*C + c][y][x] = in[c][y*b + by][x*b + bx] */
-  fv_space_to_depth_f32_ref(FV_SHUFFLE_DCR, b, c, h, w, x, s);
+  fv_space_to_depth_ref(FV_SHUFFLE_DCR, b, c, h, w, sizeof *x, x, s);
   assert_true(s[((1 * b + 0) * c + 2) * (h / b) * (w / b) + 1 * (w / b) + 1] == x[(2 * h + 1 * b + 1) * w + 1 * b + 0]);
   /* PyTorch pixel_unshuffle (CRD): out[c*b*b + by*b + bx] */
-  fv_space_to_depth_f32_ref(FV_SHUFFLE_CRD, b, c, h, w, x, s);
+  fv_space_to_depth_ref(FV_SHUFFLE_CRD, b, c, h, w, sizeof *x, x, s);
   assert_true(s[(2 * b * b + 1 * b + 0) * (h / b) * (w / b) + 1 * (w / b) + 1] == x[(2 * h + 1 * b + 1) * w + 1 * b + 0]);
   free(x), free(s), free(r);
 }
@@ -166,17 +166,18 @@ static void test_pad_slice_concat_roundtrip(void **state) {
   int64_t xd[4] = {1, 3, 5, 4}, before[4] = {0, 1, 2, 1}, pd[4] = {1, 5, 8, 7};
   size_t n = 60, np = 280;
   float *x = random_buf(n), *p = malloc(np * sizeof *p), *back = malloc(n * sizeof *back);
-  fv_pad_f32_ref(x, xd, before, 0.5f, p, pd);
+  const float half = 0.5f;
+  fv_pad_ref(x, xd, before, &half, p, pd, sizeof *x);
   int64_t one[4] = {1, 1, 1, 1};
-  fv_slice_f32_ref(p, pd, before, one, back, xd);
+  fv_slice_ref(p, pd, before, one, back, xd, sizeof *x);
   assert_memory_equal(x, back, n * sizeof *x);
   assert_true(p[0] == 0.5f && p[np - 1] == 0.5f);
   /* concat along channels then slice each part back out */
   int64_t cd[4] = {1, 6, 5, 4}, start[4] = {0, 3, 0, 0};
   float *cat = malloc(2 * n * sizeof *cat);
-  fv_concat_part_f32_ref(x, xd, 1, 0, cat, cd);
-  fv_concat_part_f32_ref(back, xd, 1, 3, cat, cd);
-  fv_slice_f32_ref(cat, cd, start, one, back, xd);
+  fv_concat_part_ref(x, xd, 1, 0, cat, cd, sizeof *x);
+  fv_concat_part_ref(back, xd, 1, 3, cat, cd, sizeof *x);
+  fv_slice_ref(cat, cd, start, one, back, xd, sizeof *x);
   assert_memory_equal(x, back, n * sizeof *x);
   free(x), free(p), free(back), free(cat);
 }

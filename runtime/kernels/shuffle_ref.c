@@ -1,0 +1,41 @@
+#include <string.h>
+
+#include "fovea/kernels.h"
+
+static size_t shuffled_channel(fv_shuffle_order order, int block, int c, int channels, int by,
+                               int bx) {
+  return order == FV_SHUFFLE_DCR ? (size_t)(by * block + bx) * channels + c
+                                 : (size_t)c * block * block + by * block + bx;
+}
+
+void fv_space_to_depth_ref(fv_shuffle_order order, int block, int c, int h, int w, size_t elem,
+                           const void *x, void *y) {
+  const int oh = h / block, ow = w / block;
+  const char *xb = x;
+  char *yb = y;
+  for (int ic = 0; ic < c; ic++)
+    for (int by = 0; by < block; by++)
+      for (int bx = 0; bx < block; bx++) {
+        char *yc = yb + shuffled_channel(order, block, ic, c, by, bx) * oh * ow * elem;
+        for (int oy = 0; oy < oh; oy++)
+          for (int ox = 0; ox < ow; ox++)
+            memcpy(yc + ((size_t)oy * ow + ox) * elem,
+                   xb + (((size_t)ic * h + oy * block + by) * w + ox * block + bx) * elem, elem);
+      }
+}
+
+void fv_depth_to_space_ref(fv_shuffle_order order, int block, int c, int h, int w, size_t elem,
+                           const void *x, void *y) {
+  const int oc = c / (block * block), ow = w * block;
+  const char *xb = x;
+  char *yb = y;
+  for (int c_out = 0; c_out < oc; c_out++)
+    for (int by = 0; by < block; by++)
+      for (int bx = 0; bx < block; bx++) {
+        const char *xc = xb + shuffled_channel(order, block, c_out, oc, by, bx) * h * w * elem;
+        for (int iy = 0; iy < h; iy++)
+          for (int ix = 0; ix < w; ix++)
+            memcpy(yb + (((size_t)c_out * h * block + iy * block + by) * ow + ix * block + bx) * elem,
+                   xc + ((size_t)iy * w + ix) * elem, elem);
+      }
+}
