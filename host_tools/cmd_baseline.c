@@ -17,7 +17,8 @@ static const char *baseline_usage =
     "usage: fovea baseline atrous|svgf|gather --frames 'GLOB' --out DIR\n"
     "  Runs a classical baseline on every frame GLOB matches, in sorted order, and\n"
     "  writes DIR/<frame basename> with the result as layer color.R/G/B (float32),\n"
-    "  keeping the input's fovea.* header attributes.  DIR is created if missing.\n"
+    "  keeping the input's fovea.* header attributes.  DIR is created if missing\n"
+    "  (with its parents).\n"
     "  atrous  edge-avoiding a-trous wavelets (Dammertz 2010), per frame; needs\n"
     "          color, albedo, normal and depth layers\n"
     "  svgf    SVGF-style spatio-temporal variance-guided filter; history is kept\n"
@@ -42,7 +43,7 @@ static const char *base_name(const char *path) {
 
 /* Expands the pattern into sorted paths (glob sorts unless told not to). */
 static int expand(const char *pattern, glob_t *g, fv_error *err) {
-  const int rc = glob(pattern, GLOB_ERR, NULL, g);
+  const int rc = glob(pattern, 0, NULL, g); /* an unreadable directory just matches nothing */
   if (rc == GLOB_NOMATCH) {
     fv_fail(err, FV_ERR_IO, "%s: no files match", pattern);
     return -1;
@@ -68,18 +69,29 @@ static int check_unique_basenames(const glob_t *g, fv_error *err) {
   return 0;
 }
 
+/* mkdir -p: a fresh output tree is the common case. */
 static int make_out_dir(const char *dir, fv_error *err) {
-  struct stat st;
-  if (stat(dir, &st) == 0) {
-    if (S_ISDIR(st.st_mode)) return 0;
-    fv_fail(err, FV_ERR_IO, "%s: exists and is not a directory", dir);
+  char path[4096];
+  if (snprintf(path, sizeof path, "%s", dir) >= (int)sizeof path) {
+    fv_fail(err, FV_ERR_ARG, "%.64s...: path too long", dir);
     return -1;
   }
-  if (mkdir(dir, 0777) != 0) {
-    fv_fail(err, FV_ERR_IO, "%s: cannot create directory: %s", dir, strerror(errno));
-    return -1;
+  for (char *p = path + 1;; p++) {
+    const int end = *p == '\0';
+    if (*p != '/' && !end) continue;
+    *p = '\0';
+    struct stat st;
+    if (stat(path, &st) != 0 && mkdir(path, 0777) != 0 && errno != EEXIST) {
+      fv_fail(err, FV_ERR_IO, "%s: cannot create directory: %s", path, strerror(errno));
+      return -1;
+    }
+    if (stat(path, &st) != 0 || !S_ISDIR(st.st_mode)) {
+      fv_fail(err, FV_ERR_IO, "%s: exists and is not a directory", path);
+      return -1;
+    }
+    if (end) return 0;
+    *p = '/';
   }
-  return 0;
 }
 
 /* The three planes layer.A/B/C of img, or FV_ERR_FORMAT naming the file. */

@@ -37,7 +37,7 @@ static int fail(const char *msg) {
 }
 
 static int expand(const char *option, const char *pattern, glob_t *g, fv_error *err) {
-  const int rc = glob(pattern, GLOB_ERR, NULL, g);
+  const int rc = glob(pattern, 0, NULL, g); /* an unreadable directory just matches nothing */
   if (rc == GLOB_NOMATCH) {
     fv_fail(err, FV_ERR_IO, "%s %s: no files match", option, pattern);
     return -1;

@@ -13,8 +13,8 @@ enum { ATROUS_PLANES = 3 + 3 + 1 };
 
 void fv_atrous_defaults(fv_atrous_params *p) {
   p->iterations = 5;
-  p->sigma_color = 8.0f;
-  p->sigma_normal = 0.3f;
+  p->sigma_color = 128.0f;
+  p->sigma_normal = 0.5f;
   p->sigma_depth = 1.0f;
 }
 

@@ -22,11 +22,11 @@ void fv_svgf_defaults(fv_svgf_params *p) {
   p->alpha_color = 0.2f;
   p->alpha_moments = 0.2f;
   p->iterations = 5;
-  p->sigma_luminance = 4.0f;
-  p->sigma_normal = 128.0f;
-  p->sigma_depth = 1.0f;
-  p->static_depth_tol = 0.01f;
-  p->static_normal_cos = 0.99f;
+  p->sigma_luminance = 6.0f;
+  p->sigma_normal = 8.0f;
+  p->sigma_depth = 2.0f;
+  p->static_depth_tol = 1e-3f;
+  p->static_normal_cos = 0.99995f;
   p->static_albedo_tol = 0.02f;
   p->static_fraction = 0.5f;
 }
@@ -89,6 +89,11 @@ static int pixel_consistent(const fv_gbuffer *g, const fv_svgf_state *s, const f
   return 1;
 }
 
+static int has_surface(const fv_gbuffer *g, size_t i) {
+  const float x = g->normal[0][i], y = g->normal[1][i], z = g->normal[2][i];
+  return x * x + y * y + z * z >= 0.25f;
+}
+
 static float normal_weight(const fv_gbuffer *g, size_t i, size_t j, float power) {
   float dot = 0.0f, lp = 0.0f, lq = 0.0f;
   for (int k = 0; k < 3; k++) {
@@ -108,9 +113,19 @@ static void accumulate(const fv_gbuffer *g, const fv_svgf_params *p, fv_svgf_sta
   const size_t n = (size_t)g->width * (size_t)g->height;
   int use_history = 0;
   if (s->frames > 0) {
-    size_t consistent = 0;
-    for (size_t i = 0; i < n; i++) consistent += (size_t)pixel_consistent(g, s, p, i);
-    use_history = (double)consistent >= (double)p->static_fraction * (double)n;
+    /* Background (zero normal, e.g. a uniform sky) looks the same from a
+     * moving camera, so only surface pixels vote, unless there are none. */
+    size_t consistent = 0, surface = 0, consistent_all = 0;
+    for (size_t i = 0; i < n; i++) {
+      const int ok = pixel_consistent(g, s, p, i);
+      consistent_all += (size_t)ok;
+      if (has_surface(g, i)) {
+        surface++;
+        consistent += (size_t)ok;
+      }
+    }
+    if (!surface) consistent = consistent_all, surface = n;
+    use_history = (double)consistent >= (double)p->static_fraction * (double)surface;
   }
   for (size_t i = 0; i < n; i++) {
     const int keep = use_history && pixel_consistent(g, s, p, i);

@@ -10,9 +10,11 @@
  *      |n - n_prev|^2 <= 2 (1 - static_normal_cos) (i.e. the angle between the
  *      normals is below acos(static_normal_cos); two "no surface" zero normals
  *      agree), and every albedo channel within static_albedo_tol.  If fewer
- *      than static_fraction of all pixels are consistent the camera moved and
- *      the whole history is dropped; otherwise only the inconsistent pixels
- *      (a moving object) drop theirs.
+ *      than static_fraction of the surface pixels (non-zero normal; all
+ *      pixels if there are none) are consistent, the camera moved and the
+ *      whole history is dropped; otherwise only the inconsistent pixels (a
+ *      moving object) drop theirs.  Background does not vote because a
+ *      uniform sky looks the same from a moving camera.
  *   3. Temporal accumulation at each pixel, exactly SVGF's rule:
  *      n = min(n_prev + 1, 32) (1 after a drop), a = max(alpha, 1/n), and
  *      exponential moving averages of the illumination and of the first two
@@ -53,8 +55,8 @@ typedef struct fv_svgf_params {
   float sigma_luminance;   /* 4 */
   float sigma_normal;      /* 128 */
   float sigma_depth;       /* 1 */
-  float static_depth_tol;  /* relative, 0.01 */
-  float static_normal_cos; /* 0.99 */
+  float static_depth_tol;  /* relative, 1e-3 */
+  float static_normal_cos; /* 0.99995 (0.6 degrees) */
   float static_albedo_tol; /* absolute, 0.02 */
   float static_fraction;   /* 0.5 */
 } fv_svgf_params;

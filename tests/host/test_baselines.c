@@ -408,6 +408,51 @@ static void test_svgf_camera_move_drops_history(void **state) {
   free(fresh);
 }
 
+/* A slow pan barely changes depth (most pixels stay within 1%, as measured
+ * on the fixtures) but turns every view-space normal: still a moving camera. */
+static void test_svgf_slow_pan_drops_history(void **state) {
+  (void)state;
+  scene *s = malloc(sizeof *s);
+  bufs *b = new_bufs();
+  fv_svgf_params p;
+  fv_svgf_defaults(&p);
+  fv_svgf_state st;
+  svgf_init(&st, b);
+  make_scene(s, 1.0, 1.2, 550);
+  run_svgf(s, &p, &st, b);
+  const float c = cosf(0.02f), sn = sinf(0.02f); /* 1.1 degrees about Y */
+  for (int i = 0; i < N; i++) {
+    const float x = s->normal[0][i], z = s->normal[2][i];
+    s->normal[0][i] = c * x + sn * z;
+    s->normal[2][i] = -sn * x + c * z;
+    s->depth[i] *= 1.002f;
+  }
+  run_svgf(s, &p, &st, b);
+  assert_int_equal(st.camera_static, 0);
+
+  /* The same with 70% uniform sky, which is identical from any pose: the
+   * surface pixels still decide. */
+  fv_svgf_state sky;
+  svgf_init(&sky, b);
+  for (int pass = 0; pass < 2; pass++) {
+    make_scene(s, 1.0, 1.2, 560 + (uint64_t)pass);
+    for (int i = 0; i < N; i++) {
+      if (i < 7 * N / 10) {
+        s->normal[0][i] = s->normal[1][i] = s->normal[2][i] = 0.0f;
+        s->depth[i] = 100.0f;
+      } else if (pass) {
+        const float x = s->normal[0][i], z = s->normal[2][i];
+        s->normal[0][i] = c * x + sn * z;
+        s->normal[2][i] = -sn * x + c * z;
+      }
+    }
+    run_svgf(s, &p, &sky, b);
+  }
+  assert_int_equal(sky.camera_static, 0);
+  free(s);
+  free(b);
+}
+
 /* An object moving in a static shot drops history only where it is. */
 static void test_svgf_moving_object_drops_local_history(void **state) {
   (void)state;
@@ -451,6 +496,44 @@ static void test_svgf_bad_arguments(void **state) {
   p.alpha_color = 0.0f;
   assert_int_equal(fv_svgf(&g, &p, &st, b->scratch, out, &err), FV_ERR_ARG);
   assert_int_equal(fv_svgf_state_init(&st, 0, H, b->state, &err), FV_ERR_ARG);
+  free(s);
+  free(b);
+}
+
+/* A crease: both halves at the same depth, only the normal turns (53
+ * degrees).  Only the normal term can stop the blur here. */
+static void make_crease(scene *s) {
+  make_scene_lit(s, 0.0, 0.75, 1, 6);
+  for (int i = 0; i < N; i++) {
+    s->depth[i] = 4.0f;
+    if (i % W >= W / 2) {
+      s->normal[0][i] = 0.8f;
+      s->normal[2][i] = 0.6f;
+    }
+  }
+}
+
+static void test_normal_crease_is_kept(void **state) {
+  (void)state;
+  scene *s = malloc(sizeof *s);
+  bufs *b = new_bufs();
+  make_crease(s);
+  fv_atrous_params pa;
+  fv_atrous_defaults(&pa);
+  run_atrous(s, &pa, b);
+  const double al = column_bias(outv(b), s->truth, W / 2 - 1);
+  const double ar = column_bias(outv(b), s->truth, W / 2);
+  fv_svgf_params ps;
+  fv_svgf_defaults(&ps);
+  fv_svgf_state st;
+  svgf_init(&st, b);
+  run_svgf(s, &ps, &st, b);
+  const double sl = column_bias(outv(b), s->truth, W / 2 - 1);
+  const double sr = column_bias(outv(b), s->truth, W / 2);
+  /* Geometry-blind, the columns beside the step would be off by ~0.035. */
+  print_message("crease bias atrous %.5f %.5f svgf %.5f %.5f\n", al, ar, sl, sr);
+  assert_true(fabs(al) < 5e-3 && fabs(ar) < 5e-3);
+  assert_true(fabs(sl) < 4e-3 && fabs(sr) < 4e-3);
   free(s);
   free(b);
 }
@@ -648,11 +731,12 @@ static void test_cli_atrous_and_svgf(void **state) {
     run_svgf(s, &ps, &st, b);
     run_atrous(s, &pa, atrous_last);
   }
-  snprintf(args, sizeof args, "baseline svgf --frames '%s/seq/frame_*.exr' --out '%s/svgf'",
+  /* --out is created with its parents. */
+  snprintf(args, sizeof args, "baseline svgf --frames '%s/seq/frame_*.exr' --out '%s/a/b/svgf'",
            tmpdir, tmpdir);
   assert_int_equal(run_fovea(args, out, sizeof out), 0);
   assert_non_null(strstr(out, "frame_002.exr  (history kept)"));
-  snprintf(path, sizeof path, "%s/svgf/frame_002.exr", tmpdir);
+  snprintf(path, sizeof path, "%s/a/b/svgf/frame_002.exr", tmpdir);
   assert_output_is(path, b);
   snprintf(args, sizeof args, "baseline atrous --out '%s/atrous' --frames '%s/seq/frame_*.exr'",
            tmpdir, tmpdir);
@@ -764,8 +848,10 @@ int main(void) {
       cmocka_unit_test(test_svgf_constant_stays_constant),
       cmocka_unit_test(test_svgf_finite_on_hostile_input),
       cmocka_unit_test(test_svgf_camera_move_drops_history),
+      cmocka_unit_test(test_svgf_slow_pan_drops_history),
       cmocka_unit_test(test_svgf_moving_object_drops_local_history),
       cmocka_unit_test(test_svgf_bad_arguments),
+      cmocka_unit_test(test_normal_crease_is_kept),
       cmocka_unit_test(test_gather_aperture_zero_is_identity),
       cmocka_unit_test(test_gather_coc_formula),
       cmocka_unit_test(test_gather_focus_plane_stays_sharp),
