@@ -143,7 +143,8 @@ fv_status fv_npy_save(const char *path, fv_npy_dtype dtype, const int64_t *dims,
                       fv_error *err) {
   if (rank < 1 || rank > FV_NPY_MAX_RANK) return fv_plat_fail(err, FV_ERR_ARG, "%s: rank %d", path, rank);
   char h[256];
-  int len = snprintf(h, sizeof h, "\x93NUMPY\x01%c%c{'descr': '%s', 'fortran_order': False, 'shape': (", 0, 0,
+  /* magic, version 1.0, two header-length bytes filled in below, then the dict */
+  int len = snprintf(h, sizeof h, "\x93NUMPY\x01%c%c%c{'descr': '%s', 'fortran_order': False, 'shape': (", 0, 0, 0,
                      dtype == FV_NPY_F32 ? "<f4" : "|u1");
   uint64_t count = 1;
   for (int i = 0; i < rank; i++) {
