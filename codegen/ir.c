@@ -2,6 +2,7 @@
 #include <string.h>
 
 #include "ir.h"
+#include "lower_s8.h"
 
 static const char *const op_names[FV_OP_COUNT] = {
 #define FV_OP(id, onnx_name) onnx_name,
@@ -111,6 +112,8 @@ void fv_graph_free(fv_graph *g) {
   for (int i = 0; i < g->num_nodes; i++) {
     free(g->nodes[i].name);
     free(g->nodes[i].act_name);
+    fv_s8_node_free(g->nodes[i].s8);
+    free(g->nodes[i].f16_weights);
   }
   for (int i = 0; i < g->num_meta; i++) {
     free(g->meta[i].key);

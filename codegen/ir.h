@@ -22,6 +22,19 @@ typedef enum fv_op {
 
 typedef enum fv_dtype { FV_DTYPE_FLOAT32, FV_DTYPE_INT64 } fv_dtype;
 
+/* The precision a node computes in and its outputs are stored in. */
+typedef enum fv_storage { FV_STORE_F32 = 0, FV_STORE_F16, FV_STORE_S8 } fv_storage;
+
+/* Quantization annotations of a tensor (docs/numerics.md). */
+typedef struct fv_tensor_quant {
+  int has_range;
+  float lo, hi;                    /* calibrated float range */
+  float scale;                     /* int8: real = scale * (q - zero_point) */
+  int32_t zero_point;
+} fv_tensor_quant;
+
+struct fv_s8_node;                 /* integer parameters of an int8 node (lower_s8.h) */
+
 typedef struct fv_tensor {
   char *name;
   fv_dtype dtype;
@@ -31,6 +44,8 @@ typedef struct fv_tensor {
   void *data;                      /* constants: float or int64_t values, owned */
   int producer;                    /* node index, -1 for inputs and constants */
   int alias_of;                    /* -1, or a tensor whose buffer this one shares */
+  fv_storage storage;              /* set by fv_graph_set_precision */
+  fv_tensor_quant q;
 } fv_tensor;
 
 /* Per-operator attributes, filled at import from ONNX attributes and, after
@@ -67,6 +82,9 @@ typedef struct fv_node {
   char *act_name;                  /* and its name */
   int dead;
   int64_t macs, params;
+  fv_storage precision;            /* set by fv_graph_set_precision */
+  struct fv_s8_node *s8;           /* owned; set by fv_graph_lower_s8 */
+  float *f16_weights;              /* owned; fp16-rounded copy of a Conv's weights */
 } fv_node;
 
 typedef struct fv_kv { char *key, *value; } fv_kv;

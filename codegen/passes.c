@@ -175,9 +175,11 @@ static void fold_batchnorm(fv_graph *g) {
   }
 }
 
+/* Only activations that int8 expresses without a table (bounds, a second
+ * multiplier) fuse; ELU, tanh and sigmoid stay nodes of their own, which gives
+ * the float path the same values. */
 static int fusable_activation(fv_op op) {
-  return op == FV_OP_RELU || op == FV_OP_LEAKY_RELU || op == FV_OP_CLIP || op == FV_OP_ELU ||
-         op == FV_OP_TANH || op == FV_OP_SIGMOID;
+  return op == FV_OP_RELU || op == FV_OP_LEAKY_RELU || op == FV_OP_CLIP;
 }
 
 static void fuse_activations(fv_graph *g) {

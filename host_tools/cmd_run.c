@@ -105,7 +105,7 @@ static int run_tensors(fv_host_model *m, fv_precision prec, int n, char **specs,
               fv_array_count(&arrays[given]), (long long)fv_tensor_count(&m->graph.tensors[t]));
       goto done;
     }
-    memcpy(fv_interp_buffer(&m->interp, t), arrays[given].data, fv_array_count(&arrays[given]) * sizeof(float));
+    fv_interp_write(&m->interp, t, arrays[given].data);
   }
   if (fv_interp_run(&m->interp, &err)) {
     fail(err.msg);
@@ -114,12 +114,19 @@ static int run_tensors(fv_host_model *m, fv_precision prec, int n, char **specs,
   if (make_dir(out_dir)) goto done;
   for (int k = 0; k < m->graph.num_outputs; k++) {
     const fv_tensor *t = &m->graph.tensors[m->graph.outputs[k]];
-    fv_array a = {.data = fv_interp_buffer(&m->interp, m->graph.outputs[k]), .rank = t->rank};
+    fv_array a = {.data = malloc(((size_t)fv_tensor_count(t) + 1) * sizeof(float)), .rank = t->rank};
     memcpy(a.dims, t->dims, sizeof(int64_t) * (size_t)t->rank);
+    if (!a.data) {
+      fail("out of memory");
+      goto done;
+    }
+    fv_interp_read(&m->interp, m->graph.outputs[k], a.data);
     char file[4096], base[256];
     sanitize_name(t->name, base, sizeof base);
     snprintf(file, sizeof file, "%s/%s.npy", out_dir, base);
-    if (fv_npy_write(file, &a, &err)) {
+    fv_status st = fv_npy_write(file, &a, &err);
+    fv_array_free(&a);
+    if (st) {
       fail(err.msg);
       goto done;
     }

@@ -58,20 +58,9 @@ int fv_host_model_is_state_input(const fv_host_model *m, int tensor) {
   return 0;
 }
 
-void fv_host_model_carry_state(fv_host_model *m) {
-  for (int i = 0; i < m->graph.num_states; i++) {
-    const fv_state_pair *s = &m->graph.states[i];
-    size_t n = (size_t)fv_tensor_count(&m->graph.tensors[s->input]);
-    memcpy(fv_interp_buffer(&m->interp, s->input), fv_interp_buffer(&m->interp, s->output), n * sizeof(float));
-  }
-}
+void fv_host_model_carry_state(fv_host_model *m) { fv_interp_carry_state(&m->interp); }
 
-void fv_host_model_reset_state(fv_host_model *m) {
-  for (int i = 0; i < m->graph.num_states; i++) {
-    int t = m->graph.states[i].input;
-    memset(fv_interp_buffer(&m->interp, t), 0, (size_t)fv_tensor_count(&m->graph.tensors[t]) * sizeof(float));
-  }
-}
+void fv_host_model_reset_state(fv_host_model *m) { fv_interp_reset_state(&m->interp); }
 
 fv_status fv_host_model_bind_frame(fv_host_model *m, const char *path, const fv_exr_image *img, fv_error *err) {
   for (int i = 0; i < m->num_inputs; i++) {
@@ -117,6 +106,7 @@ fv_status fv_host_model_write_frame(fv_host_model *m, const char *path, fv_error
       return fv_fail(err, FV_ERR_SHAPE, "%s: output \"%s\" does not fit its binding", m->graph.path, t->name);
     width = (int)d[3], height = (int)d[2];
     const float *src = fv_interp_buffer(&m->interp, b->tensor);
+    if (!src) return fv_fail(err, FV_ERR_ARG, "%s: output \"%s\" is not float", m->graph.path, t->name);
     for (int c = 0; c < b->num_channels; c++) {
       names[n] = b->channels[c];
       planes[n++] = src + (size_t)c * width * height;

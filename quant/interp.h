@@ -1,28 +1,41 @@
-/* Reference interpreters of the IR over the runtime's reference kernels.
- * fp32 is the ground truth every other path is checked against. */
+/* The reference paths: one interpreter of the IR over the runtime's reference
+ * kernels, running each node in its precision (fp32, fp16, int8) and
+ * converting tensors on the edges between precisions (docs/numerics.md).
+ * With every node in fp32 it is the ground truth the others are checked against. */
 #ifndef FV_QUANT_INTERP_H
 #define FV_QUANT_INTERP_H
+
+#include <stddef.h>
 
 #include "../codegen/ir.h"
 
 typedef enum fv_precision { FV_PRECISION_FP32, FV_PRECISION_FP32_ACC64 } fv_precision;
 
-/* Called after each node with every tensor it produced. */
+/* Called after each node with what it produced, as float (int8 dequantized). */
 typedef void (*fv_tensor_hook)(void *user, const fv_graph *g, int node, int tensor, const float *data);
 
 typedef struct fv_interp {
   const fv_graph *g;
-  fv_precision precision;
-  float **bufs;          /* per tensor; NULL for constants and dead tensors */
-  int *last_use;         /* node index after which a buffer can go */
+  fv_precision precision;  /* accumulation of fp32 convolutions */
+  void **bufs;             /* per tensor, in its storage: float (f32, f16) or int8 */
+  int *last_use;           /* node index after which a buffer can go */
   fv_tensor_hook hook;
   void *hook_user;
+  size_t f16_saturated;    /* values that saturated at +-65504, since init */
 } fv_interp;
 
-/* g must have been through fv_graph_prepare. */
+/* g must have been through fv_graph_prepare (and, for int8 nodes, fv_graph_lower_s8). */
 fv_status fv_interp_init(fv_interp *in, const fv_graph *g, fv_precision p, fv_error *err);
-/* Buffer of a graph input (to fill) or, after a run, of a graph output. */
+/* Float buffer of a graph input (to fill) or output (after a run); for an
+ * int8-stored tensor, NULL: use fv_interp_read / fv_interp_write. */
 float *fv_interp_buffer(fv_interp *in, int tensor);
+/* Copies a tensor out as float (int8 dequantized) / in from float (quantized
+ * and sanitised, f16 rounded). */
+void fv_interp_read(fv_interp *in, int tensor, float *dst);
+void fv_interp_write(fv_interp *in, int tensor, const float *src);
+/* Copies each state output into its paired input; zeroes all states. */
+void fv_interp_carry_state(fv_interp *in);
+void fv_interp_reset_state(fv_interp *in);
 fv_status fv_interp_run(fv_interp *in, fv_error *err);
 void fv_interp_free(fv_interp *in);
 

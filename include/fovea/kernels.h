@@ -111,4 +111,57 @@ void fv_slice_ref(const void *x, const int64_t x_dims[4], const int64_t start[4]
 void fv_pad_ref(const void *x, const int64_t x_dims[4], const int64_t before[4],
                 const void *value, void *y, const int64_t y_dims[4], size_t elem);
 
+/* --- int8 (docs/numerics.md) ------------------------------------------------- */
+#include "fovea/fixedpoint.h"
+
+typedef struct fv_conv2d_s8_params {
+  fv_conv2d_params geom;        /* geom.act is not used: it is in the bounds and rq_neg */
+  int32_t in_zp, out_zp;
+  int32_t out_min, out_max;     /* clamp after adding out_zp */
+  const int32_t *bias;          /* [out_c], at scale_in * scale_w[o] */
+  const fv_requant *rq_pos;     /* [out_c], for acc >= 0 */
+  const fv_requant *rq_neg;     /* [out_c], for acc < 0 (leaky ReLU); may equal rq_pos */
+} fv_conv2d_s8_params;
+
+/* w: [out_c][in_c][k_h][k_w] symmetric int8. */
+void fv_conv2d_s8_ref(const fv_conv2d_s8_params *p, const int8_t *x, const int8_t *w, int8_t *y);
+
+/* y = clamp(out_zp + requant(x - in_zp)): a change of scale (Concat inputs). */
+void fv_requantize_s8_ref(const int8_t *x, size_t n, int32_t in_zp, fv_requant rq, int32_t out_zp,
+                          int8_t *y);
+
+typedef struct fv_add_s8_params {
+  int32_t a_zp, b_zp, out_zp;
+  int32_t ka, kb, n;            /* out = zp + ((a-zpa)*ka + (b-zpb)*kb + 2^(n-1)) >> n */
+  int32_t out_min, out_max;
+} fv_add_s8_params;
+void fv_add_s8_ref(const fv_add_s8_params *p, const int8_t *a, const int64_t a_dims[4], const int8_t *b,
+                   const int64_t b_dims[4], int8_t *y, const int64_t y_dims[4]);
+
+typedef struct fv_mul_s8_params {
+  int32_t a_zp, b_zp, out_zp;
+  fv_requant rq;                /* sa * sb / so */
+  int32_t out_min, out_max;
+} fv_mul_s8_params;
+void fv_mul_s8_ref(const fv_mul_s8_params *p, const int8_t *a, const int64_t a_dims[4], const int8_t *b,
+                   const int64_t b_dims[4], int8_t *y, const int64_t y_dims[4]);
+
+/* Any unary function as a table indexed by q + 128. */
+void fv_lut_s8_ref(const int8_t table[256], const int8_t *x, int8_t *y, size_t n);
+
+/* Max pooling passes q through (out_zp ignored); average pooling requantizes
+ * sum(q - in_zp) with rq_by_count[count - 1]. */
+void fv_pool2d_s8_ref(const fv_pool2d_params *p, int32_t in_zp, const fv_requant *rq_by_count,
+                      int32_t out_zp, const int8_t *x, int8_t *y);
+
+/* Nearest resizing for any element size (int8 passes q through). */
+void fv_resize_nearest_ref(const fv_resize_params *p, size_t elem, const void *x, void *y);
+/* Index of the source row/column of output index i (nearest mode). */
+int fv_resize_nearest_source(const fv_resize_params *p, int i, int in_len, int out_len, float scale);
+
+/* The model's edges: sanitising quantization (NaN -> 0, clamp to the
+ * calibrated [lo, hi], which is also the int8 range) and dequantization. */
+void fv_quantize_s8_ref(const float *x, size_t n, float scale, int32_t zp, int8_t *y);
+void fv_dequantize_s8_ref(const int8_t *x, size_t n, float scale, int32_t zp, float *y);
+
 #endif

@@ -1,4 +1,5 @@
 #include <math.h>
+#include <string.h>
 
 #include "fovea/kernels.h"
 
@@ -13,6 +14,24 @@ static float source_coord(fv_resize_coord mode, int i, int in_len, int out_len, 
   case FV_COORD_TF_HALF_PIXEL_FOR_NN: return ((float)i + 0.5f) / scale;
   }
   return 0.0f;
+}
+
+static int nearest_index(fv_resize_nearest mode, float s, int len);
+
+int fv_resize_nearest_source(const fv_resize_params *p, int i, int in_len, int out_len, float scale) {
+  return nearest_index(p->nearest, source_coord(p->coord, i, in_len, out_len, scale), in_len);
+}
+
+void fv_resize_nearest_ref(const fv_resize_params *p, size_t elem, const void *x, void *y) {
+  char *yb = y;
+  for (int c = 0; c < p->c; c++) {
+    const char *xc = (const char *)x + (size_t)c * p->in_h * p->in_w * elem;
+    for (int oy = 0; oy < p->out_h; oy++) {
+      const char *row = xc + (size_t)fv_resize_nearest_source(p, oy, p->in_h, p->out_h, p->scale_h) * p->in_w * elem;
+      for (int ox = 0; ox < p->out_w; ox++, yb += elem)
+        memcpy(yb, row + (size_t)fv_resize_nearest_source(p, ox, p->in_w, p->out_w, p->scale_w) * elem, elem);
+    }
+  }
 }
 
 static int nearest_index(fv_resize_nearest mode, float s, int len) {

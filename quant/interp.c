@@ -1,0 +1,358 @@
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "fovea/fp16.h"
+#include "interp.h"
+#include "../codegen/lower_s8.h"
+#include "../codegen/shape.h"
+
+static size_t storage_size(fv_storage s) { return s == FV_STORE_S8 ? 1 : sizeof(float); }
+
+static int keeps_buffer(const fv_graph *g, int t) {
+  for (int i = 0; i < g->num_inputs; i++)
+    if (g->inputs[i] == t) return 1;
+  return fv_graph_is_output(g, t);
+}
+
+static size_t count(const fv_graph *g, int t) { return (size_t)fv_tensor_count(&g->tensors[t]); }
+
+fv_status fv_interp_init(fv_interp *in, const fv_graph *g, fv_precision p, fv_error *err) {
+  memset(in, 0, sizeof *in);
+  in->g = g;
+  in->precision = p;
+  in->bufs = calloc((size_t)g->num_tensors, sizeof *in->bufs);
+  in->last_use = malloc((size_t)g->num_tensors * sizeof *in->last_use);
+  if (!in->bufs || !in->last_use) {
+    fv_interp_free(in);
+    return fv_fail(err, FV_ERR_NOMEM, "%s: out of memory", g->path);
+  }
+  for (int t = 0; t < g->num_tensors; t++) in->last_use[t] = keeps_buffer(g, t) ? g->num_nodes : -1;
+  for (int n = 0; n < g->num_nodes; n++) {
+    if (g->nodes[n].dead) continue;
+    for (int k = 0; k < g->nodes[n].num_inputs; k++) {
+      int t = g->nodes[n].inputs[k];
+      if (t >= 0 && in->last_use[t] < n) in->last_use[t] = n;
+    }
+  }
+  for (int i = 0; i < g->num_inputs; i++) {
+    int t = g->inputs[i];
+    in->bufs[t] = calloc(count(g, t) + 1, storage_size(g->tensors[t].storage));
+    if (!in->bufs[t]) {
+      fv_interp_free(in);
+      return fv_fail(err, FV_ERR_NOMEM, "%s: input \"%s\": out of memory", g->path, g->tensors[t].name);
+    }
+  }
+  fv_interp_reset_state(in);
+  return FV_OK;
+}
+
+float *fv_interp_buffer(fv_interp *in, int tensor) {
+  const fv_tensor *t = &in->g->tensors[tensor];
+  if (t->data) return t->data;
+  return t->storage == FV_STORE_S8 ? NULL : in->bufs[tensor];
+}
+
+void fv_interp_read(fv_interp *in, int tensor, float *dst) {
+  const fv_tensor *t = &in->g->tensors[tensor];
+  size_t n = count(in->g, tensor);
+  if (t->storage == FV_STORE_S8) fv_dequantize_s8_ref(in->bufs[tensor], n, t->q.scale, t->q.zero_point, dst);
+  else memcpy(dst, fv_interp_buffer(in, tensor), n * sizeof *dst);
+}
+
+void fv_interp_write(fv_interp *in, int tensor, const float *src) {
+  const fv_tensor *t = &in->g->tensors[tensor];
+  size_t n = count(in->g, tensor);
+  if (t->storage == FV_STORE_S8) {
+    fv_quantize_s8_ref(src, n, t->q.scale, t->q.zero_point, in->bufs[tensor]);
+    return;
+  }
+  memcpy(in->bufs[tensor], src, n * sizeof *src);
+  if (t->storage == FV_STORE_F16) in->f16_saturated += fv_round_f16_ref(in->bufs[tensor], n);
+}
+
+void fv_interp_carry_state(fv_interp *in) {
+  const fv_graph *g = in->g;
+  for (int i = 0; i < g->num_states; i++) {
+    int a = g->states[i].input, b = g->states[i].output;
+    memcpy(in->bufs[a], in->bufs[b], count(g, a) * storage_size(g->tensors[a].storage));
+  }
+}
+
+void fv_interp_reset_state(fv_interp *in) {
+  const fv_graph *g = in->g;
+  for (int i = 0; i < g->num_states; i++) {
+    int t = g->states[i].input;
+    if (g->tensors[t].storage == FV_STORE_S8) memset(in->bufs[t], (int8_t)g->tensors[t].q.zero_point, count(g, t));
+    else memset(in->bufs[t], 0, count(g, t) * sizeof(float));
+  }
+}
+
+/* --- float kernels (fp32, and fp16 on binary16-rounded values) ----------------- */
+
+static void conv_params(const fv_graph *g, const fv_node *n, fv_conv2d_params *p) {
+  const fv_tensor *x = &g->tensors[n->inputs[0]], *y = &g->tensors[n->outputs[0]];
+  *p = (fv_conv2d_params){
+      .in_c = (int)x->dims[1], .in_h = (int)x->dims[2], .in_w = (int)x->dims[3],
+      .out_c = (int)y->dims[1], .out_h = (int)y->dims[2], .out_w = (int)y->dims[3],
+      .k_h = n->attrs.kernel[0], .k_w = n->attrs.kernel[1],
+      .stride_h = n->attrs.stride[0], .stride_w = n->attrs.stride[1],
+      .pad_top = n->attrs.pads[0], .pad_left = n->attrs.pads[1],
+      .dil_h = n->attrs.dilation[0], .dil_w = n->attrs.dilation[1], .act = n->act};
+}
+
+static fv_binary_op binary_op(fv_op op) {
+  switch (op) {
+  case FV_OP_SUB: return FV_BINARY_SUB;
+  case FV_OP_MUL: return FV_BINARY_MUL;
+  case FV_OP_DIV: return FV_BINARY_DIV;
+  case FV_OP_MAX: return FV_BINARY_MAX;
+  case FV_OP_MIN: return FV_BINARY_MIN;
+  case FV_OP_POW: return FV_BINARY_POW;
+  default: return FV_BINARY_ADD;
+  }
+}
+
+static void pool_params(const fv_node *n, const int64_t xd[4], const int64_t yd[4], fv_pool2d_params *p) {
+  *p = (fv_pool2d_params){n->op == FV_OP_MAXPOOL ? FV_POOL_MAX : FV_POOL_AVG, (int)xd[1], (int)xd[2], (int)xd[3],
+                          (int)yd[2], (int)yd[3], n->attrs.kernel[0], n->attrs.kernel[1], n->attrs.stride[0],
+                          n->attrs.stride[1], n->attrs.pads[0], n->attrs.pads[1], n->attrs.count_include_pad};
+}
+
+static void resize_params(const fv_node *n, const int64_t xd[4], const int64_t yd[4], fv_resize_params *p) {
+  *p = (fv_resize_params){n->attrs.resize_mode, n->attrs.coord, n->attrs.nearest, (int)xd[1], (int)xd[2], (int)xd[3],
+                          (int)yd[2], (int)yd[3], n->attrs.scale_h, n->attrs.scale_w};
+}
+
+static void dims_of(const fv_graph *g, int t, int64_t d[4]) { fv_tensor_dims4(&g->tensors[t], d); }
+
+/* Data movement is the same for every element type. */
+static int run_movement(const fv_graph *g, const fv_node *n, const void *const *ins, void *y, size_t elem,
+                        const void *pad_value) {
+  int64_t xd[4], yd[4];
+  dims_of(g, n->inputs[0], xd);
+  dims_of(g, n->outputs[0], yd);
+  switch (n->op) {
+  case FV_OP_SPACE_TO_DEPTH:
+    fv_space_to_depth_ref(n->attrs.order, n->attrs.block, (int)xd[1], (int)xd[2], (int)xd[3], elem, ins[0], y);
+    return 1;
+  case FV_OP_DEPTH_TO_SPACE:
+    fv_depth_to_space_ref(n->attrs.order, n->attrs.block, (int)xd[1], (int)xd[2], (int)xd[3], elem, ins[0], y);
+    return 1;
+  case FV_OP_SLICE: fv_slice_ref(ins[0], xd, n->attrs.slice_start, n->attrs.slice_step, y, yd, elem); return 1;
+  case FV_OP_PAD: fv_pad_ref(ins[0], xd, n->attrs.pad_before, pad_value, y, yd, elem); return 1;
+  case FV_OP_IDENTITY: memcpy(y, ins[0], count(g, n->outputs[0]) * elem); return 1;
+  case FV_OP_MAXPOOL: return 0;
+  case FV_OP_RESIZE:
+  case FV_OP_UPSAMPLE:
+    if (n->attrs.resize_mode != FV_RESIZE_NEAREST) return 0;
+    {
+      fv_resize_params p;
+      resize_params(n, xd, yd, &p);
+      fv_resize_nearest_ref(&p, elem, ins[0], y);
+    }
+    return 1;
+  default: return 0;
+  }
+}
+
+static void run_node_f32(const fv_interp *in, const fv_node *n, const float *const *ins, float *y) {
+  const fv_graph *g = in->g;
+  const float *x = ins[0];
+  int64_t xd[4], yd[4];
+  dims_of(g, n->inputs[0], xd);
+  dims_of(g, n->outputs[0], yd);
+  size_t ny = count(g, n->outputs[0]);
+  if (run_movement(g, n, (const void *const *)ins, y, sizeof *y, &n->attrs.pad_value)) return;
+  switch (n->op) {
+  case FV_OP_CONV: {
+    fv_conv2d_params p;
+    conv_params(g, n, &p);
+    const float *bias = n->num_inputs > 2 && n->inputs[2] >= 0 ? ins[2] : NULL;
+    if (in->precision == FV_PRECISION_FP32_ACC64) fv_conv2d_f32_acc64_ref(&p, x, ins[1], bias, y);
+    else fv_conv2d_f32_ref(&p, x, ins[1], bias, y);
+    break;
+  }
+  case FV_OP_BATCHNORM: {
+    size_t plane = (size_t)(xd[2] * xd[3]);
+    for (int64_t c = 0; c < xd[1]; c++) {
+      float k = ins[1][c] / sqrtf(ins[4][c] + n->attrs.alpha);
+      for (size_t i = 0; i < plane; i++) y[c * plane + i] = (x[c * plane + i] - ins[3][c]) * k + ins[2][c];
+    }
+    break;
+  }
+  case FV_OP_MAXPOOL:
+  case FV_OP_AVGPOOL: {
+    fv_pool2d_params p;
+    pool_params(n, xd, yd, &p);
+    fv_pool2d_f32_ref(&p, x, y);
+    break;
+  }
+  case FV_OP_RESIZE:
+  case FV_OP_UPSAMPLE: {
+    fv_resize_params p;
+    resize_params(n, xd, yd, &p);
+    fv_resize_f32_ref(&p, x, y);
+    break;
+  }
+  case FV_OP_CONCAT: {
+    int64_t off = 0;
+    int axis = n->attrs.axis + (4 - g->tensors[n->outputs[0]].rank);
+    for (int k = 0; k < n->num_inputs; k++) {
+      int64_t d[4];
+      dims_of(g, n->inputs[k], d);
+      fv_concat_part_ref(ins[k], d, axis, off, y, yd, sizeof *y);
+      off += d[axis];
+    }
+    break;
+  }
+  case FV_OP_FLOOR:
+    for (size_t i = 0; i < ny; i++) y[i] = floorf(x[i]);
+    break;
+  default:
+    if (n->num_inputs == 2) {  /* Add, Sub, Mul, Div, Max, Min, Pow with a tensor exponent */
+      int64_t bd[4];
+      dims_of(g, n->inputs[1], bd);
+      fv_binary_f32_ref(binary_op(n->op), x, xd, ins[1], bd, y, yd);
+    } else {
+      fv_unary_f32_ref(fv_node_activation(n), x, y, ny);
+    }
+    break;
+  }
+}
+
+/* --- int8 kernels ----------------------------------------------------------------- */
+
+static void run_node_s8(const fv_interp *in, const fv_node *n, const int8_t *const *ins, int8_t *y) {
+  const fv_graph *g = in->g;
+  const fv_s8_node *s = n->s8;
+  const fv_tensor *xt = &g->tensors[n->inputs[0]], *yt = &g->tensors[n->outputs[0]];
+  int64_t xd[4], yd[4];
+  dims_of(g, n->inputs[0], xd);
+  dims_of(g, n->outputs[0], yd);
+  if (run_movement(g, n, (const void *const *)ins, y, 1, &s->pad_value)) return;
+  switch (n->op) {
+  case FV_OP_CONV: {
+    fv_conv2d_s8_params p = {.in_zp = xt->q.zero_point, .out_zp = yt->q.zero_point, .out_min = s->out_min,
+                             .out_max = s->out_max, .bias = s->bias, .rq_pos = s->rq_pos, .rq_neg = s->rq_neg};
+    conv_params(g, n, &p.geom);
+    fv_conv2d_s8_ref(&p, ins[0], s->weights, y);
+    break;
+  }
+  case FV_OP_MAXPOOL:
+  case FV_OP_AVGPOOL: {
+    fv_pool2d_params p;
+    pool_params(n, xd, yd, &p);
+    fv_pool2d_s8_ref(&p, xt->q.zero_point, s->rq_by_count, yt->q.zero_point, ins[0], y);
+    break;
+  }
+  case FV_OP_CONCAT: {
+    int64_t off = 0;
+    int axis = n->attrs.axis + (4 - yt->rank);
+    for (int k = 0; k < n->num_inputs; k++) {
+      int64_t d[4];
+      dims_of(g, n->inputs[k], d);
+      const fv_tensor *it = &g->tensors[n->inputs[k]];
+      const int8_t *src = ins[k];
+      int8_t *tmp = NULL;
+      if (!s->in_copy[k] && (tmp = malloc(count(g, n->inputs[k])))) {
+        fv_requantize_s8_ref(ins[k], count(g, n->inputs[k]), it->q.zero_point, s->in_rq[k], yt->q.zero_point, tmp);
+        src = tmp;
+      }
+      fv_concat_part_ref(src, d, axis, off, y, yd, 1);
+      free(tmp);
+      off += d[axis];
+    }
+    break;
+  }
+  case FV_OP_ADD:
+  case FV_OP_SUB:
+  case FV_OP_MUL:
+  case FV_OP_DIV: {
+    int64_t bd[4];
+    dims_of(g, n->inputs[1], bd);
+    if (n->op == FV_OP_ADD || n->op == FV_OP_SUB) fv_add_s8_ref(&s->add, ins[0], xd, ins[1], bd, y, yd);
+    else fv_mul_s8_ref(&s->mul, ins[0], xd, ins[1], bd, y, yd);
+    break;
+  }
+  default: fv_lut_s8_ref(s->lut, ins[0], y, count(g, n->outputs[0])); break;
+  }
+}
+
+/* --- the schedule ------------------------------------------------------------------- */
+
+/* An input as the node's precision needs it; *owned is set when a temporary was made. */
+static const void *input_view(fv_interp *in, const fv_node *n, int k, void **owned) {
+  const fv_graph *g = in->g;
+  int t = n->inputs[k];
+  const fv_tensor *ts = &g->tensors[t];
+  size_t num = count(g, t);
+  *owned = NULL;
+  if (n->precision == FV_STORE_S8) {
+    if (ts->data) return n->s8->consts[k];
+    if (ts->storage == FV_STORE_S8) return in->bufs[t];
+    int8_t *q = malloc(num ? num : 1);
+    if (q) fv_quantize_s8_ref(in->bufs[t], num, ts->q.scale, ts->q.zero_point, q);
+    return *owned = q;
+  }
+  if (n->op == FV_OP_CONV && k == 1 && n->precision == FV_STORE_F16) return n->f16_weights;
+  if (ts->storage == n->precision && !ts->data) return in->bufs[t];
+  if (ts->data && n->precision == FV_STORE_F32) return ts->data;
+  float *f = malloc((num ? num : 1) * sizeof *f);
+  if (!f) return NULL;
+  if (ts->data) memcpy(f, ts->data, num * sizeof *f);
+  else if (ts->storage == FV_STORE_S8) fv_dequantize_s8_ref(in->bufs[t], num, ts->q.scale, ts->q.zero_point, f);
+  else memcpy(f, in->bufs[t], num * sizeof *f);
+  if (n->precision == FV_STORE_F16) fv_round_f16_ref(f, num);
+  return *owned = f;
+}
+
+fv_status fv_interp_run(fv_interp *in, fv_error *err) {
+  const fv_graph *g = in->g;
+  float *scratch = NULL;
+  for (int i = 0; i < g->num_nodes; i++) {
+    const fv_node *n = &g->nodes[i];
+    if (n->dead) continue;
+    if (n->precision == FV_STORE_S8 && !n->s8)
+      return fv_fail(err, FV_ERR_ARG, "%s: node \"%s\" is int8 but not lowered", g->path, n->name);
+    int t = n->outputs[0];
+    size_t ny = count(g, t);
+    if (!in->bufs[t] && !(in->bufs[t] = malloc((ny + 1) * storage_size(g->tensors[t].storage))))
+      return fv_fail(err, FV_ERR_NOMEM, "%s: node \"%s\": out of memory", g->path, n->name);
+    const void *ins[FV_NODE_MAX_INPUTS] = {0};
+    void *owned[FV_NODE_MAX_INPUTS] = {0};
+    int ok = 1;
+    for (int k = 0; k < n->num_inputs; k++)
+      if (n->inputs[k] >= 0) ok &= (ins[k] = input_view(in, n, k, &owned[k])) != NULL;
+    if (ok && n->precision == FV_STORE_S8) run_node_s8(in, n, (const int8_t *const *)ins, in->bufs[t]);
+    else if (ok) run_node_f32(in, n, (const float *const *)ins, in->bufs[t]);
+    if (ok && n->precision == FV_STORE_F16) in->f16_saturated += fv_round_f16_ref(in->bufs[t], ny);
+    for (int k = 0; k < n->num_inputs; k++) free(owned[k]);
+    if (!ok) return fv_fail(err, FV_ERR_NOMEM, "%s: node \"%s\": out of memory", g->path, n->name);
+    if (in->hook) {
+      const float *view = fv_interp_buffer(in, t);
+      if (!view && (scratch = realloc(scratch, ny * sizeof *scratch))) {
+        fv_interp_read(in, t, scratch);
+        view = scratch;
+      }
+      if (view) in->hook(in->hook_user, g, i, t, view);
+    }
+    for (int k = 0; k < n->num_inputs; k++) {
+      int u = n->inputs[k];
+      if (u >= 0 && in->last_use[u] == i && in->bufs[u]) {
+        free(in->bufs[u]);
+        in->bufs[u] = NULL;
+      }
+    }
+  }
+  free(scratch);
+  return FV_OK;
+}
+
+void fv_interp_free(fv_interp *in) {
+  if (in->bufs)
+    for (int t = 0; t < in->g->num_tensors; t++) free(in->bufs[t]);
+  free(in->bufs);
+  free(in->last_use);
+  memset(in, 0, sizeof *in);
+}

@@ -1,0 +1,16 @@
+#include <math.h>
+
+#include "fovea/kernels.h"
+
+void fv_quantize_s8_ref(const float *x, size_t n, float scale, int32_t zp, int8_t *y) {
+  for (size_t i = 0; i < n; i++) {
+    float r = isnan(x[i]) ? 0.0f : x[i] / scale;
+    /* bounded before conversion: Inf and huge values clamp, never overflow lroundf */
+    r = r < -512.0f ? -512.0f : r > 512.0f ? 512.0f : r;
+    y[i] = fv_clamp_s8((int32_t)lroundf(r) + zp, -128, 127);
+  }
+}
+
+void fv_dequantize_s8_ref(const int8_t *x, size_t n, float scale, int32_t zp, float *y) {
+  for (size_t i = 0; i < n; i++) y[i] = scale * (float)(x[i] - zp);
+}
