@@ -107,6 +107,12 @@ vctl "Percentage of Dropped Buffers" 0
 need "no give-up message" has $O/capture_timeout/log.txt "giving up after timeout: 1 reopen without a frame"
 report capture_timeout_gives_up
 
+# Buffer set-up refused by the driver at start-up: exit 3 (no retry before the first frame).
+vctl "Inject VIDIOC_REQBUFS Error" 1
+startup reqbufs_refused 3 "VIDIOC_REQBUFS 4 mmap buffers" --v4l2 /dev/video0 --frames 1
+vctl "Inject VIDIOC_STREAMON Error" 1
+startup streamon_refused 3 "VIDIOC_STREAMON" --v4l2 /dev/video0 --frames 1
+
 # Runtime faults injected from a second process while fovea-board streams: it
 # must recover (reopen or skip) and still deliver every frame.
 recover() {  # NAME FRAMES WHEN_FRAME PATTERN1 PATTERN2 ACTION...
