@@ -313,7 +313,8 @@ static int prof_open(profile *p, const char *path, int64_t t0) {
     fprintf(stderr, "fovea-board: %s: cannot create: %s\n", path, strerror(errno));
     return -1;
   }
-  prof_write(p, "{\"displayTimeUnit\":\"ms\",\"traceEvents\":[\n", 40);
+  static const char head[] = "{\"displayTimeUnit\":\"ms\",\"traceEvents\":[\n";
+  prof_write(p, head, sizeof head - 1);
   return 0;
 }
 
