@@ -51,7 +51,7 @@ ONNX_PROTO  := /usr/lib/python3/dist-packages/onnx/onnx.proto
 obj = $(patsubst %.c,$(OUT)/obj/%.o,$(1))
 RUNTIME_LIB := $(OUT)/libfovea_runtime.a
 HOST_LIB    := $(OUT)/libfovea_host.a
-HOST_LIBS   := -lprotobuf-c -lOpenEXRCore-3_1 -lm
+HOST_LIBS   := -lprotobuf-c -lOpenEXRCore-3_1 -lcrypto -lm
 
 RUNTIME_TESTS := $(patsubst tests/runtime/%.c,$(OUT)/tests/%,$(wildcard tests/runtime/test_*.c))
 HOST_TESTS    := $(patsubst tests/host/%.c,$(OUT)/tests/%,$(wildcard tests/host/test_*.c))

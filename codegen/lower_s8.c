@@ -110,7 +110,7 @@ void fv_graph_set_precision(fv_graph *g, fv_precision_mode mode, const fv_storag
       if (p == FV_STORE_S8 && !has_s8_rule(g, nd)) p = FV_STORE_F32;
     }
     nd->precision = p;
-    g->tensors[nd->outputs[0]].storage = p;
+    if (!nd->dead) g->tensors[nd->outputs[0]].storage = p;  /* a dead fused node may share it */
     free(nd->f16_weights);
     nd->f16_weights = NULL;
     if (p == FV_STORE_F16 && nd->op == FV_OP_CONV) {  /* weights rounded once */

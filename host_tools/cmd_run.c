@@ -1,6 +1,5 @@
 /* fovea run: a model on .npy tensors or on an EXR frame sequence. */
 #include <errno.h>
-#include <glob.h>
 #include <libgen.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -9,18 +8,23 @@
 #include <time.h>
 
 #include "commands.h"
+#include "frames.h"
 #include "io/npy.h"
 #include "model.h"
 
 #define MAX_INPUTS 32
 
 static const char *run_usage =
-    "usage: fovea run MODEL.onnx --precision fp32 --input NAME=FILE.npy ... --out DIR\n"
-    "       fovea run MODEL.onnx --precision fp32 --frames 'GLOB' --out DIR\n"
-    "  --precision P   fp32 (the float reference) or fp32-acc64 (convolutions accumulate in double)\n"
+    "usage: fovea run MODEL.onnx --precision P [--qparams Q.fvq] --input NAME=FILE.npy ... --out DIR\n"
+    "       fovea run MODEL.onnx --precision P [--qparams Q.fvq] --frames 'GLOB' --out DIR\n"
+    "  --precision P   fp32 (the float reference), fp32-acc64 (convolutions accumulate in double),\n"
+    "                  fp16 (binary16 storage, fp32 accumulation), int8 (the integer reference\n"
+    "                  the generated code reproduces bit for bit), mixed (per layer, from Q)\n"
+    "  --qparams Q     quantization parameters from fovea calibrate (int8, mixed)\n"
     "  --input N=F     bind graph input N to a float32 .npy file; writes DIR/<output>.npy for every output;\n"
     "                  recurrent state inputs not given start at zero\n"
-    "  --frames GLOB   run EXR frames in sorted order, carrying recurrent state; inputs bound to EXR\n"
+    "  --frames GLOB   run EXR frames in sorted order, carrying recurrent state (reset at each new\n"
+    "                  directory); inputs bound to EXR\n"
     "                  layers by the model's metadata; writes DIR/<frame name>.exr with the bound outputs\n"
     "  --out DIR       output directory (created if missing)\n";
 
@@ -51,7 +55,7 @@ static void sanitize_name(const char *name, char *out, size_t size) {
     if (*p == '/' || *p == '\\') *p = '_';
 }
 
-static int run_tensors(fv_host_model *m, fv_precision prec, int n, char **specs, const char *out_dir) {
+static int run_tensors(fv_host_model *m, const fv_run_precision *prec, int n, char **specs, const char *out_dir) {
   fv_array arrays[MAX_INPUTS] = {0};
   const char *names[MAX_INPUTS];
   int64_t shapes[MAX_INPUTS][4];
@@ -86,7 +90,7 @@ static int run_tensors(fv_host_model *m, fv_precision prec, int n, char **specs,
     }
   }
   fv_bind bind = {.num_shapes = n, .shape_names = names, .shapes = (const int64_t(*)[4])shapes};
-  if (fv_host_model_prepare(m, &bind, prec, &err)) {
+  if (fv_host_model_prepare_as(m, &bind, prec, &err)) {
     fail(err.msg);
     goto done;
   }
@@ -137,53 +141,50 @@ done:
   return rc;
 }
 
-static int run_frames(fv_host_model *m, fv_precision prec, const char *pattern, const char *out_dir) {
-  glob_t gl;
-  if (glob(pattern, 0, NULL, &gl) != 0 || gl.gl_pathc == 0) {
-    fprintf(stderr, "fovea run: %s: no frames match\n", pattern);
-    return 1;
+typedef struct frame_run {
+  fv_host_model *m;
+  const fv_run_precision *prec;
+  const char *out_dir;
+  double total_ms;
+} frame_run;
+
+static fv_status run_one_frame(void *user, const char *path, size_t index, int new_sequence,
+                               const fv_exr_image *img, fv_error *err) {
+  frame_run *r = user;
+  (void)index;
+  fv_status st = FV_OK;
+  if (!r->m->prepared) {
+    fv_bind bind = {.height = img->height, .width = img->width};
+    st = fv_host_model_prepare_as(r->m, &bind, r->prec, err);
   }
+  if (!st && new_sequence) fv_host_model_reset_state(r->m);
+  if (!st) st = fv_host_model_bind_frame(r->m, path, img, err);
+  double t0 = now_ms();
+  if (!st) st = fv_interp_run(&r->m->interp, err);
+  r->total_ms += now_ms() - t0;
+  char copy[4096], file[4096 + 256];
+  snprintf(copy, sizeof copy, "%s", path);
+  snprintf(file, sizeof file, "%s/%s", r->out_dir, basename(copy));
+  if (!st) st = fv_host_model_write_frame(r->m, file, err);
+  if (!st) fv_host_model_carry_state(r->m);
+  return st;
+}
+
+static int run_frames(fv_host_model *m, const fv_run_precision *prec, const char *precision, const char *pattern,
+                      const char *out_dir) {
+  if (make_dir(out_dir)) return 1;
+  frame_run r = {m, prec, out_dir, 0};
   fv_error err = {0};
-  int rc = 1;
-  double total_ms = 0;
-  if (make_dir(out_dir)) goto done;
-  for (size_t f = 0; f < gl.gl_pathc; f++) {
-    const char *path = gl.gl_pathv[f];
-    fv_exr_image img;
-    if (fv_exr_read(path, &img, &err)) {
-      fail(err.msg);
-      goto done;
-    }
-    fv_status st = FV_OK;
-    if (!m->prepared) {
-      fv_bind bind = {.height = img.height, .width = img.width};
-      st = fv_host_model_prepare(m, &bind, prec, &err);
-    }
-    if (!st) st = fv_host_model_bind_frame(m, path, &img, &err);
-    fv_exr_free(&img);
-    double t0 = now_ms();
-    if (!st) st = fv_interp_run(&m->interp, &err);
-    total_ms += now_ms() - t0;
-    char copy[4096], file[4096 + 256];
-    snprintf(copy, sizeof copy, "%s", path);
-    snprintf(file, sizeof file, "%s/%s", out_dir, basename(copy));
-    if (!st) st = fv_host_model_write_frame(m, file, &err);
-    if (st) {
-      fail(err.msg);
-      goto done;
-    }
-    fv_host_model_carry_state(m);
-  }
-  printf("%zu frames, %.1f ms/frame (%s reference)\n", gl.gl_pathc, total_ms / (double)gl.gl_pathc,
-         prec == FV_PRECISION_FP32 ? "fp32" : "fp32-acc64");
-  rc = 0;
-done:
-  globfree(&gl);
-  return rc;
+  size_t n = 0;
+  if (fv_for_each_frame(pattern, run_one_frame, &r, &n, &err)) return fail(err.msg);
+  printf("%zu frames, %.1f ms/frame (%s reference)\n", n, r.total_ms / (double)n, precision);
+  if (m->interp.f16_saturated)
+    printf("warning: %zu values saturated at the fp16 limit of 65504\n", m->interp.f16_saturated);
+  return 0;
 }
 
 int fv_cmd_run(int argc, char **argv) {
-  const char *model = NULL, *out = NULL, *frames = NULL, *precision = "fp32";
+  const char *model = NULL, *out = NULL, *frames = NULL, *precision = "fp32", *qparams = NULL;
   char *inputs[MAX_INPUTS];
   int num_inputs = 0;
   for (int i = 1; i < argc; i++) {
@@ -194,6 +195,7 @@ int fv_cmd_run(int argc, char **argv) {
       return 0;
     } else if (!strcmp(a, "--precision") && has_value) precision = argv[++i];
     else if (!strcmp(a, "--out") && has_value) out = argv[++i];
+    else if (!strcmp(a, "--qparams") && has_value) qparams = argv[++i];
     else if (!strcmp(a, "--frames") && has_value) frames = argv[++i];
     else if (!strcmp(a, "--input") && has_value) {
       if (num_inputs == MAX_INPUTS) return fail("too many --input options");
@@ -208,17 +210,16 @@ int fv_cmd_run(int argc, char **argv) {
     fputs(run_usage, stderr);
     return 2;
   }
-  fv_precision prec;
-  if (!strcmp(precision, "fp32")) prec = FV_PRECISION_FP32;
-  else if (!strcmp(precision, "fp32-acc64")) prec = FV_PRECISION_FP32_ACC64;
-  else {
-    fprintf(stderr, "fovea run: --precision %s is not supported (fp32, fp32-acc64)\n", precision);
+  fv_run_precision prec;
+  if (fv_parse_precision(precision, &prec)) {
+    fprintf(stderr, "fovea run: --precision %s is not supported (fp32, fp32-acc64, fp16, int8, mixed)\n", precision);
     return 2;
   }
+  prec.qparams = qparams;
   fv_host_model m;
   fv_error err = {0};
   if (fv_host_model_load(&m, model, &err)) return fail(err.msg);
-  int rc = frames ? run_frames(&m, prec, frames, out) : run_tensors(&m, prec, num_inputs, inputs, out);
+  int rc = frames ? run_frames(&m, &prec, precision, frames, out) : run_tensors(&m, &prec, num_inputs, inputs, out);
   fv_host_model_free(&m);
   return rc;
 }

@@ -10,7 +10,9 @@ static const struct {
   const char *summary;
 } commands[] = {
   {"info", fv_cmd_info, "layers, shapes, MACs and parameters of a model"},
-  {"run", fv_cmd_run, "run a model on .npy tensors or an EXR frame sequence"},
+  {"run", fv_cmd_run, "run a model on .npy tensors or an EXR frame sequence (fp32, fp16, int8, mixed)"},
+  {"calibrate", fv_cmd_calibrate, "int8 ranges (and a mixed int8/fp16 choice) from calibration frames"},
+  {"debug", fv_cmd_debug, "per-layer error of int8 and fp16 against the float reference"},
   {"baseline", fv_cmd_baseline, "classical denoisers and defocus on an EXR sequence"},
   {"compare", fv_cmd_compare, "RMSE, PSNR, SSIM and temporal error of EXR frames against a reference"},
 };

@@ -2,6 +2,7 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "io/fvq.h"
 #include "model.h"
 
 /* "fovea.bind.<tensor>" = "layer.C1,layer.C2,..." or "@attribute" */
@@ -44,10 +45,42 @@ fv_status fv_host_model_load(fv_host_model *m, const char *path, fv_error *err) 
   return st;
 }
 
-fv_status fv_host_model_prepare(fv_host_model *m, const fv_bind *bind, fv_precision p, fv_error *err) {
+int fv_parse_precision(const char *s, fv_run_precision *p) {
+  p->acc = FV_PRECISION_FP32;
+  if (!strcmp(s, "fp32")) p->mode = FV_MODE_FP32;
+  else if (!strcmp(s, "fp32-acc64")) p->mode = FV_MODE_FP32, p->acc = FV_PRECISION_FP32_ACC64;
+  else if (!strcmp(s, "fp16")) p->mode = FV_MODE_FP16;
+  else if (!strcmp(s, "int8")) p->mode = FV_MODE_INT8;
+  else if (!strcmp(s, "mixed")) p->mode = FV_MODE_MIXED;
+  else return -1;
+  return 0;
+}
+
+fv_status fv_host_model_prepare_as(fv_host_model *m, const fv_bind *bind, const fv_run_precision *p, fv_error *err) {
   if (m->prepared) return fv_fail(err, FV_ERR_ARG, "%s: already prepared", m->graph.path);
-  fv_status st = fv_graph_prepare(&m->graph, bind, err);
-  if (!st) st = fv_interp_init(&m->interp, &m->graph, p, err);
+  fv_graph *g = &m->graph;
+  fv_status st = fv_graph_prepare(g, bind, err);
+  fv_storage *choice = NULL;
+  int quantized = p->mode == FV_MODE_INT8 || p->mode == FV_MODE_MIXED;
+  if (!st && quantized && p->ranges_from) {
+    if (p->ranges_from->num_tensors != g->num_tensors)
+      return fv_fail(err, FV_ERR_ARG, "%s: ranges from a different graph", g->path);
+    for (int t = 0; t < g->num_tensors; t++) g->tensors[t].q = p->ranges_from->tensors[t].q;
+  } else if (!st && quantized) {
+    fv_fvq_info info;
+    if (!p->qparams) return fv_fail(err, FV_ERR_ARG, "%s: --precision int8 and mixed need --qparams FILE.fvq", g->path);
+    choice = calloc((size_t)g->num_nodes + 1, sizeof *choice);
+    for (int n = 0; choice && n < g->num_nodes; n++) choice[n] = FV_STORE_S8;
+    st = choice ? fv_fvq_read(p->qparams, g, &info, choice, err) : fv_fail(err, FV_ERR_NOMEM, "out of memory");
+    if (!st && p->mode == FV_MODE_MIXED && !info.mixed)
+      st = fv_fail(err, FV_ERR_ARG, "%s: records no mixed-precision choice (calibrate with --budget-psnr)", p->qparams);
+  }
+  if (!st) {
+    fv_graph_set_precision(g, p->mode, p->choice ? p->choice : choice);
+    if (p->mode == FV_MODE_INT8 || p->mode == FV_MODE_MIXED) st = fv_graph_lower_s8(g, err);
+  }
+  free(choice);
+  if (!st) st = fv_interp_init(&m->interp, g, p->acc, err);
   m->prepared = !st;
   return st;
 }

@@ -4,6 +4,7 @@
 #define FV_HOST_MODEL_H
 
 #include "../codegen/ir.h"
+#include "../codegen/lower_s8.h"
 #include "../quant/interp.h"
 #include "io/exr.h"
 
@@ -25,9 +26,18 @@ typedef struct fv_host_model {
 } fv_host_model;
 
 fv_status fv_host_model_load(fv_host_model *m, const char *path, fv_error *err);
-/* Shapes the graph for a frame size or explicit input shapes and sets up the
- * interpreter; recurrent states start at zero. */
-fv_status fv_host_model_prepare(fv_host_model *m, const fv_bind *bind, fv_precision p, fv_error *err);
+/* Precision of a run: fp32 (the reference), fp32-acc64, fp16, int8, mixed. */
+typedef struct fv_run_precision {
+  fv_precision_mode mode;
+  fv_precision acc;
+  const char *qparams;     /* .fvq, needed by int8 and mixed, unless: */
+  const fv_graph *ranges_from;  /* the same model prepared alike, with calibrated ranges */
+  const fv_storage *choice;     /* mixed: per node */
+} fv_run_precision;
+int fv_parse_precision(const char *s, fv_run_precision *p);
+/* Shapes the graph for a frame size or explicit input shapes, applies the
+ * precision and sets up the interpreter; recurrent states start at zero. */
+fv_status fv_host_model_prepare_as(fv_host_model *m, const fv_bind *bind, const fv_run_precision *p, fv_error *err);
 /* Copies each state output into its paired input (after a frame). */
 void fv_host_model_carry_state(fv_host_model *m);
 void fv_host_model_reset_state(fv_host_model *m);

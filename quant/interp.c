@@ -288,6 +288,10 @@ static const void *input_view(fv_interp *in, const fv_node *n, int k, void **own
   const fv_tensor *ts = &g->tensors[t];
   size_t num = count(g, t);
   *owned = NULL;
+  /* constants the kernels do not read as values (shapes, pads, Conv weights of
+   * an int8 node, which uses its lowered copy) pass as they are */
+  if (ts->data && (ts->dtype != FV_DTYPE_FLOAT32 || (n->precision == FV_STORE_S8 && !n->s8->consts[k])))
+    return ts->data;
   if (n->precision == FV_STORE_S8) {
     if (ts->data) return n->s8->consts[k];
     if (ts->storage == FV_STORE_S8) return in->bufs[t];

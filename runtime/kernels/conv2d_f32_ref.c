@@ -1,13 +1,5 @@
+#include "conv_geometry.h"
 #include "fovea/kernels.h"
-
-/* First output index whose tap lands inside [0, in_len), and one past the last. */
-static void valid_range(int out_len, int in_len, int stride, int offset, int *lo, int *hi) {
-  /* input index = o * stride + offset */
-  int a = offset >= 0 ? 0 : (-offset + stride - 1) / stride;
-  int b = in_len - offset <= 0 ? 0 : (in_len - offset + stride - 1) / stride;
-  *lo = a;
-  *hi = b < out_len ? b : out_len;
-}
 
 /* Each output accumulates bias, then taps in (ic, ky, kx) order, in float: the
  * loops run tap-major so the inner loop is a plain row update, but the sum of
@@ -23,10 +15,10 @@ void fv_conv2d_f32_ref(const fv_conv2d_params *p, const float *x, const float *w
       const float *wk = w + ((size_t)oc * p->in_c + ic) * p->k_h * p->k_w;
       for (int ky = 0; ky < p->k_h; ky++) {
         int y0, y1;
-        valid_range(p->out_h, p->in_h, p->stride_h, ky * p->dil_h - p->pad_top, &y0, &y1);
+        fv_conv_valid_range(p->out_h, p->in_h, p->stride_h, ky * p->dil_h - p->pad_top, &y0, &y1);
         for (int kx = 0; kx < p->k_w; kx++) {
           int x0, x1, off = kx * p->dil_w - p->pad_left;
-          valid_range(p->out_w, p->in_w, p->stride_w, off, &x0, &x1);
+          fv_conv_valid_range(p->out_w, p->in_w, p->stride_w, off, &x0, &x1);
           const float wv = wk[ky * p->k_w + kx];
           for (int oy = y0; oy < y1; oy++) {
             const float *xr = xc + (size_t)(oy * p->stride_h + ky * p->dil_h - p->pad_top) * p->in_w + off;

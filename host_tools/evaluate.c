@@ -1,0 +1,76 @@
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "evaluate.h"
+#include "frames.h"
+#include "metrics.h"
+
+static fv_status eval_frame(void *user, const char *path, size_t index, int new_sequence, const fv_exr_image *img,
+                            fv_error *err) {
+  fv_evaluation *ev = user;
+  (void)index;
+  fv_status st = FV_OK;
+  if (!ev->ref.prepared) {
+    fv_bind bind = {.height = img->height, .width = img->width};
+    fv_run_precision fp32 = {.mode = FV_MODE_FP32};
+    st = fv_host_model_prepare_as(&ev->ref, &bind, &fp32, err);
+    if (!st) st = fv_host_model_prepare_as(&ev->test, &bind, ev->prec, err);
+    if (!st) st = fv_debug_init(&ev->dbg, &ev->test.graph, err);
+    if (st) return st;
+    ev->ref.interp.hook = fv_debug_keep, ev->ref.interp.hook_user = &ev->dbg;
+    ev->test.interp.hook = fv_debug_compare, ev->test.interp.hook_user = &ev->dbg;
+  }
+  fv_host_model *models[2] = {&ev->ref, &ev->test};
+  for (int k = 0; k < 2 && !st; k++) {
+    if (new_sequence) fv_host_model_reset_state(models[k]);
+    st = fv_host_model_bind_frame(models[k], path, img, err);
+    if (!st) st = fv_interp_run(&models[k]->interp, err);
+  }
+  for (int i = 0; !st && i < ev->ref.num_outputs; i++) {
+    const fv_binding *b = &ev->ref.outputs[i];
+    if (!b->num_channels) continue;
+    size_t n = (size_t)fv_tensor_count(&ev->ref.graph.tensors[b->tensor]);
+    float *x = malloc(n * sizeof *x + 1), *r = malloc(n * sizeof *r + 1);
+    if (x && r) {
+      fv_interp_read(&ev->ref.interp, b->tensor, r);
+      fv_interp_read(&ev->test.interp, b->tensor, x);
+      for (size_t j = 0; j < n; j++) {
+        double d = fv_tonemap(x[j]) - fv_tonemap(r[j]);
+        ev->sum_err2 += isfinite(d) ? d * d : 1.0;  /* a NaN or Inf output counts as the worst error */
+      }
+      ev->values += n;
+    } else {
+      st = fv_fail(err, FV_ERR_NOMEM, "out of memory");
+    }
+    free(x);
+    free(r);
+  }
+  for (int k = 0; k < 2 && !st; k++) fv_host_model_carry_state(models[k]);
+  ev->frames++;
+  return st;
+}
+
+fv_status fv_evaluate(const char *model_path, const char *frames, const fv_run_precision *prec,
+                      fv_evaluation *ev, fv_error *err) {
+  memset(ev, 0, sizeof *ev);
+  ev->prec = prec;
+  fv_status st = fv_host_model_load(&ev->ref, model_path, err);
+  if (!st && (st = fv_host_model_load(&ev->test, model_path, err))) fv_host_model_free(&ev->ref);
+  if (st) return st;
+  st = fv_for_each_frame(frames, eval_frame, ev, NULL, err);
+  if (st) fv_evaluation_free(ev);
+  return st;
+}
+
+double fv_evaluation_psnr(const fv_evaluation *ev) {
+  if (!ev->values) return NAN;
+  double mse = ev->sum_err2 / (double)ev->values;
+  return mse > 0 ? -10.0 * log10(mse) : INFINITY;
+}
+
+void fv_evaluation_free(fv_evaluation *ev) {
+  if (ev->dbg.g) fv_debug_free(&ev->dbg);
+  fv_host_model_free(&ev->test);
+  fv_host_model_free(&ev->ref);
+}

@@ -1,0 +1,40 @@
+#include <glob.h>
+#include <stdio.h>
+#include <string.h>
+#include <unistd.h>
+
+#include "frames.h"
+
+static size_t dir_length(const char *path) {
+  const char *slash = strrchr(path, '/');
+  return slash ? (size_t)(slash - path) : 0;
+}
+
+fv_status fv_for_each_frame(const char *pattern, fv_frame_fn fn, void *user, size_t *count, fv_error *err) {
+  glob_t gl;
+  if (glob(pattern, 0, NULL, &gl) != 0 || gl.gl_pathc == 0) {
+    globfree(&gl);
+    return fv_fail(err, FV_ERR_IO, "%s: no frames match", pattern);
+  }
+  if (count) *count = gl.gl_pathc;
+  fv_status st = FV_OK;
+  for (size_t i = 0; !st && i < gl.gl_pathc; i++) {
+    const char *path = gl.gl_pathv[i], *prev = i ? gl.gl_pathv[i - 1] : NULL;
+    int new_seq = !prev || dir_length(prev) != dir_length(path) || strncmp(prev, path, dir_length(path));
+    fv_exr_image img;
+    st = fv_exr_read(path, &img, err);
+    if (st) break;
+    st = fn(user, path, i, new_seq, &img, err);
+    fv_exr_free(&img);
+  }
+  globfree(&gl);
+  return st;
+}
+
+void fv_progress(const char *what, size_t done, size_t total) {
+  if (!isatty(STDERR_FILENO) || !total) return;
+  int width = 30, filled = (int)(done * (size_t)width / total);
+  fprintf(stderr, "\r%s [%.*s%*s] %zu/%zu", what, filled, "==============================", width - filled, "", done, total);
+  if (done == total) fputc('\n', stderr);
+  fflush(stderr);
+}

@@ -1,0 +1,20 @@
+/* Frame sequences on disk: a glob of EXR files, run in sorted order; a new
+ * directory starts a new sequence (recurrent state resets). */
+#ifndef FV_HOST_FRAMES_H
+#define FV_HOST_FRAMES_H
+
+#include <stddef.h>
+
+#include "io/exr.h"
+
+typedef fv_status (*fv_frame_fn)(void *user, const char *path, size_t index, int new_sequence,
+                                 const fv_exr_image *img, fv_error *err);
+
+/* Calls fn for each frame; stops at the first error.  *count gets the number
+ * of frames matched (may be NULL).  No match is an error naming the pattern. */
+fv_status fv_for_each_frame(const char *pattern, fv_frame_fn fn, void *user, size_t *count, fv_error *err);
+
+/* A progress bar on stderr, only when it is a terminal. */
+void fv_progress(const char *what, size_t done, size_t total);
+
+#endif
