@@ -56,7 +56,7 @@ HOST_LIBS   := -lprotobuf-c -lOpenEXRCore-3_1 -lcrypto -lm
 RUNTIME_TESTS := $(patsubst tests/runtime/%.c,$(OUT)/tests/%,$(wildcard tests/runtime/test_*.c))
 HOST_TESTS    := $(patsubst tests/host/%.c,$(OUT)/tests/%,$(wildcard tests/host/test_*.c))
 
-.PHONY: all deps runtime test test-host test-cross demo clean bench dataset report
+.PHONY: all deps runtime test test-host test-cross demo clean bench dataset report board test-board
 ifeq ($(CROSS_COMPILE),)
 all: $(OUT)/fovea
 else
@@ -112,6 +112,13 @@ test: deps
 
 test-host-build: $(OUT)/fovea $(HOST_TESTS) $(RUNTIME_TESTS)
 runtime-tests-build: $(RUNTIME_TESTS)
+
+# The emulated board: Debian's arm64 kernel under qemu-system-aarch64 with vivid
+# and gpio-sim, running the cross-compiled fovea-board (docs/target.md).
+board:
+	@scripts/board/build.sh --board $(BOARD)
+test-board: deps
+	@tests/board/run.sh
 
 demo: deps all
 	@scripts/demo.sh $(OUT)/fovea

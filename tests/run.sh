@@ -36,6 +36,7 @@ if [ -z "$san" ]; then
     done
   done
 fi
+[ -z "$san" ] && run_suite board/emulated tests/board/run.sh
 for t in tests/py/test_*.py; do
   [ -f "$t" ] && run_suite "py/${t##*/}" /usr/bin/python3 "$t" ${san:+--sanitize}
 done
