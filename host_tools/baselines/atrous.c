@@ -11,6 +11,9 @@ static const float b3[5] = {1.0f / 16, 1.0f / 4, 3.0f / 8, 1.0f / 4, 1.0f / 16};
 /* Planes of scratch: two illumination ping-pong buffers and the depth slope. */
 enum { ATROUS_PLANES = 3 + 3 + 1 };
 
+/* Tuned for mean PSNR on the fixtures (docs/baselines.md).  The colour term
+ * is nearly off in the first passes: on 1 spp input a tighter one stops at
+ * every firefly and leaves it as a speckle. */
 void fv_atrous_defaults(fv_atrous_params *p) {
   p->iterations = 5;
   p->sigma_color = 128.0f;

@@ -53,10 +53,10 @@ typedef struct fv_gbuffer {
 } fv_gbuffer;
 
 typedef struct fv_atrous_params {
-  int iterations;     /* 1..10; 5 in the paper */
-  float sigma_color;  /* s_c, relative to the mean illumination luminance */
-  float sigma_normal; /* s_n, on |n_p - n_q| (0 .. 2) */
-  float sigma_depth;  /* s_z, in units of the local depth slope */
+  int iterations;     /* 1..10; 5 as in the paper */
+  float sigma_color;  /* s_c, relative to the mean illumination luminance; 128 */
+  float sigma_normal; /* s_n, on |n_p - n_q| (0 .. 2); 0.5 */
+  float sigma_depth;  /* s_z, in units of the local depth slope; 1 */
 } fv_atrous_params;
 
 void fv_atrous_defaults(fv_atrous_params *p);

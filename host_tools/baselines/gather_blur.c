@@ -41,11 +41,38 @@ static fv_status check_args(int width, int height, const float *const color[3],
   return FV_OK;
 }
 
-/* Disk of radius r covering a pixel at distance d, normalised by its area. */
-static float disk_weight(float r, float d) {
-  const float cover = fminf(fmaxf(r + 0.5f - d, 0.0f), 1.0f);
-  const float rr = fmaxf(r, 0.5f);
-  return cover / (rr * rr);
+/* How much of the pixel at distance d a disk of radius r covers: 1 inside,
+ * 0 outside, a one-pixel linear ramp across the edge (anti-aliasing). */
+static float disk_cover(float r, float d) { return fminf(fmaxf(r + 0.5f - d, 0.0f), 1.0f); }
+
+/* Radii are quantised to 1/LUT_STEPS px for the normalisation table. */
+#define LUT_STEPS 8
+#define LUT_SIZE (64 * LUT_STEPS + 2)
+
+/* norm[k] = sum of disk_cover over the pixel grid for r = k / LUT_STEPS: the
+ * total a disk spreads, so each sample's weights over the pixels it covers
+ * sum to 1 (energy conservation), also for disks of a pixel or less. */
+static void disk_norms(float rmax, float *norm) {
+  const int kmax = (int)ceilf(rmax * LUT_STEPS) + 1;
+  for (int k = 0; k <= kmax && k < LUT_SIZE; k++) {
+    const float r = (float)k / LUT_STEPS;
+    const int reach = (int)ceilf(r + 0.5f);
+    double sum = 0.0;
+    for (int dy = -reach; dy <= reach; dy++)
+      for (int dx = -reach; dx <= reach; dx++)
+        sum += disk_cover(r, sqrtf((float)(dx * dx + dy * dy)));
+    norm[k] = (float)sum;
+  }
+}
+
+/* Weight of a disk of radius r at distance d, its total normalised to 1. */
+static float disk_weight(const float *norm, float r, float d) {
+  const float cover = disk_cover(r, d);
+  if (cover == 0.0f) return 0.0f;
+  const float x = r * LUT_STEPS;
+  const int k = (int)x;
+  const float t = x - (float)k;
+  return cover / ((1.0f - t) * norm[k] + t * norm[k + 1]);
 }
 
 /* Non-finite or non-positive depth (a hole) sorts behind everything, so it
@@ -69,13 +96,17 @@ fv_status fv_gather_blur(int width, int height, const float *const color[3], con
     for (int k = 0; k < 3; k++) memcpy(out[k], color[k], n * sizeof(float));
     return FV_OK;
   }
+  float norm[LUT_SIZE];
+  disk_norms(rmax, norm);
   /* A disk of radius r reaches pixels up to r + 0.5 away. */
   const int reach = (int)ceilf(rmax + 0.5f);
   for (int y = 0; y < height; y++)
     for (int x = 0; x < width; x++) {
       const size_t i = (size_t)y * (size_t)width + (size_t)x;
       const float rp = coc[i], zp = sort_depth(depth[i]);
-      double sum[3] = {0, 0, 0}, wsum = 0.0;
+      /* Two layers: disks in front of p (they occlude it with their
+       * coverage alpha), and p's own surface and what lies behind it. */
+      double front[3] = {0, 0, 0}, back[3] = {0, 0, 0}, wf = 0.0, wb = 0.0;
       for (int dy = -reach; dy <= reach; dy++) {
         const int qy = y + dy;
         if (qy < 0 || qy >= height) continue;
@@ -83,15 +114,25 @@ fv_status fv_gather_blur(int width, int height, const float *const color[3], con
           const int qx = x + dx;
           if (qx < 0 || qx >= width) continue;
           const size_t j = (size_t)qy * (size_t)width + (size_t)qx;
-          const float rq = sort_depth(depth[j]) > zp ? fminf(coc[j], rp) : coc[j];
-          const float wt = disk_weight(rq, sqrtf((float)(dx * dx + dy * dy)));
-          if (wt == 0.0f) continue;
-          for (int k = 0; k < 3; k++) sum[k] += (double)wt * color[k][j];
-          wsum += wt;
+          const float zq = sort_depth(depth[j]);
+          const float d = sqrtf((float)(dx * dx + dy * dy));
+          if (zq < zp) {
+            const float wt = disk_weight(norm, coc[j], d);
+            for (int k = 0; k < 3; k++) front[k] += (double)wt * color[k][j];
+            wf += wt;
+          } else {
+            const float wt = disk_weight(norm, zq > zp ? fminf(coc[j], rp) : coc[j], d);
+            for (int k = 0; k < 3; k++) back[k] += (double)wt * color[k][j];
+            wb += wt;
+          }
         }
       }
-      /* The centre tap always has weight > 0, so wsum > 0. */
-      for (int k = 0; k < 3; k++) out[k][i] = (float)(sum[k] / wsum);
+      /* The centre tap is in the back layer with weight > 0, so wb > 0. */
+      const double alpha = fmin(wf, 1.0);
+      for (int k = 0; k < 3; k++) {
+        const double b = back[k] / wb;
+        out[k][i] = (float)(wf > 0.0 ? alpha * (front[k] / wf) + (1.0 - alpha) * b : b);
+      }
     }
   return FV_OK;
 }

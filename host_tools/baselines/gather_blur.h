@@ -15,17 +15,22 @@
  * fixtures).  r is clamped to max_radius_px.
  *
  * Gather ("scatter as gather").  Every pixel q is treated as a uniform disk
- * of radius r_q; output pixel p averages the disks that cover it:
- *     out_p = sum_q w_pq c_q / sum_q w_pq,
- *     w_pq  = clamp(r'_q + 0.5 - |p - q|, 0, 1) / max(r'_q, 0.5)^2
- * (the clamp anti-aliases the disk edge over one pixel; the 1/r^2 spreads
- * each sample's energy over its disk, so a sharp pixel is not washed out by
- * a wide blur behind it).  The depth-aware part: a sample behind p cannot
- * spread further over p than p's own blur, r'_q = min(r_q, r_p) when
- * z_q > z_p, and r'_q = r_q otherwise.  So a blurred background does not
- * bleed over an in-focus foreground, while a blurred foreground still
- * spreads over what lies behind it.  With every r below half a pixel
- * (aperture 0) the image is copied unchanged.
+ * of radius r_q spreading its colour with weights
+ *     w(r, d) = clamp(r + 0.5 - d, 0, 1) / N(r)
+ * over the pixels at distance d (the clamp anti-aliases the disk edge over
+ * one pixel; N(r) is the sum of the clamp over the pixel grid, so every disk
+ * spreads a total weight of 1, small disks included).  Output pixel p
+ * collects the disks that reach it in two layers:
+ *   front: samples nearer than p (z_q < z_p) with their own radius;
+ *          F = sum w c / sum w, coverage alpha = min(1, sum w);
+ *   back:  p's own depth and behind; a sample behind p cannot spread over
+ *          p further than p's own blur, r'_q = min(r_q, r_p) when z_q > z_p;
+ *          B = sum w c / sum w (p itself always counts, so this is defined);
+ *   out_p = alpha F + (1 - alpha) B.
+ * So a blurred background does not bleed over an in-focus foreground, and a
+ * blurred foreground spreads over what lies behind it as a semi-transparent
+ * fringe instead of being outweighed by the sharp pixels it covers.  With
+ * every r below half a pixel (aperture 0) the image is copied unchanged.
  * What it cannot do: show what the lens sees behind foreground edges (the
  * frame has no hidden layers), or lens effects beyond the disk (vignetting,
  * aperture blades, chromatic aberration).

@@ -18,6 +18,9 @@ enum { STATE_PLANES = 13 };
 /* raw illumination 3, ping 3, pong 3, variance ping 1, pong 1, 3x3 variance 1, slope 1 */
 enum { SCRATCH_PLANES = 13 };
 
+/* The paper's values except the three sigmas, tuned for mean PSNR on the
+ * fixtures (docs/baselines.md); the static-camera tolerances are tight
+ * because a slow camera move keeps most depths within 1%. */
 void fv_svgf_defaults(fv_svgf_params *p) {
   p->alpha_color = 0.2f;
   p->alpha_moments = 0.2f;

@@ -26,10 +26,12 @@
  *      frames).
  *   5. `iterations` passes (5) of variance-guided à-trous, 5x5 B3 kernel with
  *      taps 2^i apart and weight h * w_z * w_n * w_l:
- *        w_z = as in atrous.h (fv_depth_weight), s_z = sigma_depth (1)
- *        w_n = max(0, n_p . n_q)^sigma_normal (128)
+ *        w_z = as in atrous.h (fv_depth_weight), s_z = sigma_depth
+ *        w_n = max(0, n_p . n_q)^sigma_normal
  *        w_l = exp(-|l_p - l_q| / (sigma_luminance * sqrt(g3x3(var)_p + 1e-10))),
- *              sigma_luminance 4, g3x3 the 3x3 Gaussian (1/4, 1/2, 1/4)^2
+ *              g3x3 the 3x3 Gaussian (1/4, 1/2, 1/4)^2
+ *      (the paper's sigmas are 1, 128 and 4; fv_svgf_defaults has 2, 8 and 6,
+ *      tuned on the fixtures, docs/baselines.md)
  *      and the variance is filtered alongside with the squared weights
  *      (var' = sum (h w)^2 var_q / (sum h w)^2), so later passes are guided by
  *      the variance left after the earlier ones.
@@ -52,9 +54,9 @@ typedef struct fv_svgf_params {
   float alpha_color;       /* 0.2 */
   float alpha_moments;     /* 0.2 */
   int iterations;          /* 1..10, 5 */
-  float sigma_luminance;   /* 4 */
-  float sigma_normal;      /* 128 */
-  float sigma_depth;       /* 1 */
+  float sigma_luminance;   /* 6 (paper: 4) */
+  float sigma_normal;      /* 8 (paper: 128) */
+  float sigma_depth;       /* 2 (paper: 1) */
   float static_depth_tol;  /* relative, 1e-3 */
   float static_normal_cos; /* 0.99995 (0.6 degrees) */
   float static_albedo_tol; /* absolute, 0.02 */

@@ -631,6 +631,33 @@ static void test_gather_foreground_spreads_over_focus(void **state) {
   free(r);
 }
 
+/* A flat bright plane in front, blurred by r = 4 px, over a black wall in
+ * focus: the wall next to the edge sees the plane as a semi-transparent
+ * fringe, the fraction of the lens through which the plane is seen, falling
+ * from about 1/2 at the edge to 0 one radius away. */
+static void test_gather_foreground_fringe(void **state) {
+  (void)state;
+  rgbd *r = malloc(sizeof *r);
+  make_rgbd(r);
+  for (int i = 0; i < N; i++)
+    for (int k = 0; k < 3; k++) r->color[k][i] = (i % W) < W / 2 ? 1.0f : 0.0f;
+  /* r = A * |1/1 - 1/10| * 64 * 20 / 14 = 4 px */
+  const fv_thin_lens lens = {10.0, 4.0 / (0.9 * 64 * 20 / 14.0), 20.0, 14.0};
+  assert_float_equal(fv_coc_radius_px(&lens, 1.0, W), 4.0, 1e-9);
+  run_gather(r, &lens);
+  /* Exact thin-lens coverage: the part of a radius-4 disk around the pixel
+   * centre, h = t + 0.5 px from the edge, that lies over the plane. */
+  for (int t = 0; t < 7; t++) {
+    const double h = t + 0.5, rr = 4.0;
+    const double want = h >= rr ? 0.0 : (acos(h / rr) * rr * rr - h * sqrt(rr * rr - h * h)) /
+                                            (M_PI * rr * rr);
+    const float got = r->out[0][(H / 2) * W + W / 2 + t];
+    print_message("fringe %d px from the edge: %.3f (exact %.3f)\n", t, got, want);
+    assert_float_equal(got, want, 0.01);
+  }
+  free(r);
+}
+
 static void test_gather_bad_arguments(void **state) {
   (void)state;
   rgbd *r = malloc(sizeof *r);
@@ -856,6 +883,7 @@ int main(void) {
       cmocka_unit_test(test_gather_coc_formula),
       cmocka_unit_test(test_gather_focus_plane_stays_sharp),
       cmocka_unit_test(test_gather_foreground_spreads_over_focus),
+      cmocka_unit_test(test_gather_foreground_fringe),
       cmocka_unit_test(test_gather_bad_arguments),
       cmocka_unit_test(test_cli_atrous_and_svgf),
       cmocka_unit_test(test_cli_gather),

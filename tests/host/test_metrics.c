@@ -381,6 +381,34 @@ static void test_cli_compare_csv(void **state) {
   }
 }
 
+/* A frame compared with itself: PSNR inf per frame and in the mean, in the
+ * table and in the CSV; SSIM exactly 1. */
+static void test_cli_compare_identical(void **state) {
+  (void)state;
+  char path[512], args[2048], out[16384];
+  img a = img_new(16, 16);
+  img_random_hdr(&a);
+  snprintf(path, sizeof path, "%s/same.exr", tmpdir);
+  write_pair(path, &a, &a);
+  snprintf(args, sizeof args,
+           "compare --frames '%s/same.exr' --reference '%s/same.exr' --ref-layer color "
+           "--csv '%s/same.csv'",
+           tmpdir, tmpdir, tmpdir);
+  assert_int_equal(run_fovea(args, out, sizeof out), 0);
+  assert_non_null(strstr(out, "inf  1.00000"));
+  snprintf(path, sizeof path, "%s/same.csv", tmpdir);
+  FILE *f = fopen(path, "r");
+  assert_non_null(f);
+  char line[4096];
+  assert_non_null(fgets(line, sizeof line, f));
+  assert_non_null(fgets(line, sizeof line, f));
+  assert_non_null(strstr(line, ",0,inf,1,\n"));
+  assert_non_null(fgets(line, sizeof line, f));
+  assert_string_equal(line, "mean,,0,inf,1,\n");
+  fclose(f);
+  free(a.p);
+}
+
 static void test_cli_compare_errors(void **state) {
   (void)state;
   char path[512], args[2048], out[16384];
@@ -440,6 +468,7 @@ int main(void) {
       cmocka_unit_test(test_temporal_flicker),
       cmocka_unit_test(test_shape_errors),
       cmocka_unit_test(test_cli_compare_csv),
+      cmocka_unit_test(test_cli_compare_identical),
       cmocka_unit_test(test_cli_compare_errors),
   };
   return cmocka_run_group_tests(tests, setup_dir, teardown_dir);
