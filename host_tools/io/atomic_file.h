@@ -14,6 +14,8 @@ typedef struct fv_atomic_file {
 } fv_atomic_file;
 
 fv_status fv_atomic_open(fv_atomic_file *f, const char *path, fv_error *err);
+/* fwrite that reports a failure at once, with its cause, and aborts f. */
+fv_status fv_atomic_write(fv_atomic_file *f, const void *p, size_t n, fv_error *err);
 /* Flushes, fsyncs, closes and renames; on any failure removes the temporary. */
 fv_status fv_atomic_commit(fv_atomic_file *f, fv_error *err);
 /* Closes and removes the temporary (safe after a failed commit). */
