@@ -84,7 +84,17 @@ $(RUNTIME_LIB): $(call obj,$(RUNTIME_SRC))
 	@rm -f $@
 	$(AR) rcs $@ $^
 
-$(HOST_LIB): $(call obj,$(CODEGEN_SRC) $(QUANT_SRC) $(HOST_SRC)) $(OUT)/obj/gen/onnx.pb-c.o
+# The target-side sources the code generator writes out, embedded in the binary.
+EMBEDDED := $(sort $(wildcard runtime/*.c runtime/kernels/*.c runtime/kernels/*.h runtime/platform/*.c \
+              runtime/platform/*.h include/fovea/*.h codegen/templates/*))
+$(OUT)/gen/embedded_files.c: $(EMBEDDED) scripts/embed_sources.py
+	@mkdir -p $(dir $@)
+	$(PYTHON) scripts/embed_sources.py $@ $(EMBEDDED)
+$(OUT)/obj/gen/embedded_files.o: $(OUT)/gen/embedded_files.c
+	@mkdir -p $(dir $@)
+	$(CC) $(CFLAGS) -Icodegen -c $< -o $@
+
+$(HOST_LIB): $(call obj,$(CODEGEN_SRC) $(QUANT_SRC) $(HOST_SRC)) $(OUT)/obj/gen/onnx.pb-c.o $(OUT)/obj/gen/embedded_files.o
 	@rm -f $@
 	$(AR) rcs $@ $^
 

@@ -43,6 +43,11 @@ int fv_node_is_core(const fv_graph *g, int node);
  * integer parameters of each int8 node.  Errors name the node. */
 fv_status fv_graph_lower_s8(fv_graph *g, fv_error *err);
 
+/* Makes every change of precision an explicit Convert node placed before its
+ * first consumer (one per tensor and target precision), so each node reads
+ * tensors in its own precision and the planner sees every buffer. */
+fv_status fv_graph_insert_conversions(fv_graph *g, fv_error *err);
+
 /* int8 scale and zero point for a float range (widened to contain 0). */
 void fv_qparams_from_range(float lo, float hi, float *scale, int32_t *zero_point);
 /* M as (m, n); FV_ERR_UNSUPPORTED when M >= 2^30 or not finite. */

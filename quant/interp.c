@@ -22,6 +22,7 @@ fv_status fv_interp_init(fv_interp *in, const fv_graph *g, fv_precision p, fv_er
   in->g = g;
   in->precision = p;
   in->bufs = calloc((size_t)g->num_tensors, sizeof *in->bufs);
+  in->num_bufs = g->num_tensors;
   in->last_use = malloc((size_t)g->num_tensors * sizeof *in->last_use);
   if (!in->bufs || !in->last_use) {
     fv_interp_free(in);
@@ -279,6 +280,21 @@ static void run_node_s8(const fv_interp *in, const fv_node *n, const int8_t *con
   }
 }
 
+/* A precision change: the source in its own storage, the result in the node's. */
+static void run_convert(fv_interp *in, const fv_node *n, void *y) {
+  const fv_graph *g = in->g;
+  const fv_tensor *src = &g->tensors[n->inputs[0]], *dst = &g->tensors[n->outputs[0]];
+  size_t num = count(g, n->outputs[0]);
+  const void *x = src->data ? src->data : in->bufs[n->inputs[0]];
+  if (dst->storage == FV_STORE_S8 && src->storage != FV_STORE_S8) {
+    fv_quantize_s8_ref(x, num, dst->q.scale, dst->q.zero_point, y);
+    return;
+  }
+  if (src->storage == FV_STORE_S8) fv_dequantize_s8_ref(x, num, src->q.scale, src->q.zero_point, y);
+  else memcpy(y, x, num * sizeof(float));
+  if (dst->storage == FV_STORE_F16) fv_round_f16_ref(y, num);
+}
+
 /* --- the schedule ------------------------------------------------------------------- */
 
 /* An input as the node's precision needs it; *owned is set when a temporary was made. */
@@ -292,6 +308,7 @@ static const void *input_view(fv_interp *in, const fv_node *n, int k, void **own
    * an int8 node, which uses its lowered copy) pass as they are */
   if (ts->data && (ts->dtype != FV_DTYPE_FLOAT32 || (n->precision == FV_STORE_S8 && !n->s8->consts[k])))
     return ts->data;
+  if (n->op == FV_OP_CONVERT) return in->bufs[t] ? in->bufs[t] : ts->data;
   if (n->precision == FV_STORE_S8) {
     if (ts->data) return n->s8->consts[k];
     if (ts->storage == FV_STORE_S8) return in->bufs[t];
@@ -317,7 +334,7 @@ fv_status fv_interp_run(fv_interp *in, fv_error *err) {
   for (int i = 0; i < g->num_nodes; i++) {
     const fv_node *n = &g->nodes[i];
     if (n->dead) continue;
-    if (n->precision == FV_STORE_S8 && !n->s8)
+    if (n->precision == FV_STORE_S8 && !n->s8 && n->op != FV_OP_CONVERT)
       return fv_fail(err, FV_ERR_ARG, "%s: node \"%s\" is int8 but not lowered", g->path, n->name);
     int t = n->outputs[0];
     size_t ny = count(g, t);
@@ -328,7 +345,8 @@ fv_status fv_interp_run(fv_interp *in, fv_error *err) {
     int ok = 1;
     for (int k = 0; k < n->num_inputs; k++)
       if (n->inputs[k] >= 0) ok &= (ins[k] = input_view(in, n, k, &owned[k])) != NULL;
-    if (ok && n->precision == FV_STORE_S8) run_node_s8(in, n, (const int8_t *const *)ins, in->bufs[t]);
+    if (ok && n->op == FV_OP_CONVERT) run_convert(in, n, in->bufs[t]);
+    else if (ok && n->precision == FV_STORE_S8) run_node_s8(in, n, (const int8_t *const *)ins, in->bufs[t]);
     else if (ok) run_node_f32(in, n, (const float *const *)ins, in->bufs[t]);
     if (ok && n->precision == FV_STORE_F16) in->f16_saturated += fv_round_f16_ref(in->bufs[t], ny);
     for (int k = 0; k < n->num_inputs; k++) free(owned[k]);
@@ -355,7 +373,7 @@ fv_status fv_interp_run(fv_interp *in, fv_error *err) {
 
 void fv_interp_free(fv_interp *in) {
   if (in->bufs)
-    for (int t = 0; t < in->g->num_tensors; t++) free(in->bufs[t]);
+    for (int t = 0; t < in->num_bufs; t++) free(in->bufs[t]);
   free(in->bufs);
   free(in->last_use);
   memset(in, 0, sizeof *in);

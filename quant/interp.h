@@ -18,6 +18,7 @@ typedef struct fv_interp {
   const fv_graph *g;
   fv_precision precision;  /* accumulation of fp32 convolutions */
   void **bufs;             /* per tensor, in its storage: float (f32, f16) or int8 */
+  int num_bufs;            /* tensors when set up (the graph may grow later) */
   int *last_use;           /* node index after which a buffer can go */
   fv_tensor_hook hook;
   void *hook_user;

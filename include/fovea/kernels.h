@@ -22,6 +22,7 @@ typedef enum fv_unary_op {
   FV_UNARY_ABS,
   FV_UNARY_SQRT,
   FV_UNARY_NEG,
+  FV_UNARY_FLOOR,
 } fv_unary_op;
 
 typedef struct fv_activation {

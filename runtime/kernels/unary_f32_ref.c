@@ -17,6 +17,7 @@ float fv_unary_f32(fv_activation act, float x) {
   case FV_UNARY_ABS: return fabsf(x);
   case FV_UNARY_SQRT: return sqrtf(x);
   case FV_UNARY_NEG: return -x;
+  case FV_UNARY_FLOOR: return floorf(x);
   }
   return x;
 }

@@ -1,0 +1,74 @@
+/* Explicit precision conversions (quantize, dequantize, round to binary16). */
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "lower_s8.h"
+
+static fv_storage wanted(const fv_graph *g, const fv_node *n, int k) {
+  const fv_tensor *t = &g->tensors[n->inputs[k]];
+  if (t->data || n->op == FV_OP_CONVERT) return t->storage;
+  return n->precision;
+}
+
+fv_status fv_graph_insert_conversions(fv_graph *g, fv_error *err) {
+  int old_count = g->num_nodes;
+  /* at most one conversion per (tensor, precision): 3 slots per tensor */
+  int *made = malloc((size_t)g->num_tensors * 3 * sizeof *made);
+  int *order = malloc(((size_t)old_count * 2 + 1) * sizeof *order);
+  if (!made || !order) {
+    free(made);
+    free(order);
+    return fv_fail(err, FV_ERR_NOMEM, "%s: out of memory", g->path);
+  }
+  for (int i = 0; i < g->num_tensors * 3; i++) made[i] = -1;
+  int num_order = 0;
+  for (int n = 0; n < old_count; n++) {
+    for (int k = 0; k < g->nodes[n].num_inputs; k++) {
+      int t = g->nodes[n].inputs[k];
+      if (t < 0 || g->nodes[n].dead) continue;
+      fv_storage want = wanted(g, &g->nodes[n], k);
+      if (want == g->tensors[t].storage) continue;
+      int *slot = &made[t * 3 + want];
+      if (*slot < 0) {
+        char name[600];
+        snprintf(name, sizeof name, "%s.%s", g->tensors[t].name, want == FV_STORE_S8 ? "s8" : want == FV_STORE_F16 ? "f16" : "f32");
+        int nt = fv_graph_add_tensor(g, name), nn = fv_graph_add_node(g, FV_OP_CONVERT, name);
+        if (nt < 0 || nn < 0) {
+          free(made);
+          free(order);
+          return fv_fail(err, FV_ERR_NOMEM, "%s: out of memory", g->path);
+        }
+        fv_tensor *src = &g->tensors[t], *dst = &g->tensors[nt];
+        dst->rank = src->rank;
+        memcpy(dst->dims, src->dims, sizeof dst->dims);
+        dst->storage = want;
+        dst->q = src->q;  /* a quantized copy keeps the scale the consumer was lowered with */
+        fv_node *c = &g->nodes[nn];
+        c->num_inputs = 1, c->inputs[0] = t;
+        c->num_outputs = 1, c->outputs[0] = nt;
+        c->precision = want;
+        *slot = nt;
+        order[num_order++] = nn;
+      }
+      g->nodes[n].inputs[k] = *slot;
+    }
+    order[num_order++] = n;
+  }
+  /* the schedule is the node array: rebuild it in the new order */
+  fv_node *nodes = malloc((size_t)g->cap_nodes * sizeof *nodes);
+  if (!nodes) {
+    free(made);
+    free(order);
+    return fv_fail(err, FV_ERR_NOMEM, "%s: out of memory", g->path);
+  }
+  for (int i = 0; i < num_order; i++) nodes[i] = g->nodes[order[i]];
+  free(g->nodes);
+  g->nodes = nodes;
+  g->num_nodes = num_order;
+  for (int i = 0; i < g->num_nodes; i++)
+    for (int k = 0; k < g->nodes[i].num_outputs; k++) g->tensors[g->nodes[i].outputs[k]].producer = i;
+  free(made);
+  free(order);
+  return FV_OK;
+}

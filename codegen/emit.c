@@ -1,0 +1,703 @@
+/* The C emitter (docs/codegen.md).  Every layer becomes one call to a runtime
+ * kernel over named offsets into the caller's arena and state; weights are
+ * aligned const arrays; only the kernels the model calls are copied out. */
+#include <errno.h>
+#include <math.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/stat.h>
+
+#include "embedded.h"
+#include "fovea/fp16.h"
+#include "emit.h"
+#include "lower_s8.h"
+#include "shape.h"
+
+typedef struct emitter {
+  const fv_graph *g;
+  const fv_mem_plan *plan;
+  const fv_emit_opts *o;
+  FILE *c, *w, *h;             /* model.c, weights.c, weights.h */
+  unsigned used;               /* kernel families called (bits of enum family) */
+} emitter;
+
+enum family {
+  K_CONV_F32 = 1 << 0, K_CONV_S8 = 1 << 1, K_POOL_F32 = 1 << 2, K_POOL_S8 = 1 << 3, K_RESIZE = 1 << 4,
+  K_SHUFFLE = 1 << 5, K_COPY = 1 << 6, K_BINARY_F32 = 1 << 7, K_UNARY_F32 = 1 << 8, K_ELTWISE_S8 = 1 << 9,
+  K_QUANTIZE = 1 << 10, K_FP16 = 1 << 11,
+};
+
+static const struct { unsigned family; const char *file; } family_files[] = {
+    {K_CONV_F32, "runtime/kernels/conv2d_f32_ref.c"}, {K_CONV_F32, "runtime/kernels/conv_geometry.h"},
+    {K_CONV_F32, "runtime/kernels/unary_f32_ref.c"},  {K_CONV_S8, "runtime/kernels/conv2d_s8_ref.c"},
+    {K_CONV_S8, "runtime/kernels/conv_geometry.h"},   {K_POOL_F32, "runtime/kernels/pool2d_f32_ref.c"},
+    {K_POOL_S8, "runtime/kernels/pool2d_s8_ref.c"},   {K_RESIZE, "runtime/kernels/resize_f32_ref.c"},
+    {K_SHUFFLE, "runtime/kernels/shuffle_ref.c"},     {K_COPY, "runtime/kernels/copy_ref.c"},
+    {K_BINARY_F32, "runtime/kernels/binary_f32_ref.c"}, {K_UNARY_F32, "runtime/kernels/unary_f32_ref.c"},
+    {K_ELTWISE_S8, "runtime/kernels/eltwise_s8_ref.c"}, {K_QUANTIZE, "runtime/kernels/quantize_ref.c"},
+    {K_FP16, "runtime/fp16.c"},
+};
+
+static const char *const always_files[] = {
+    "include/fovea/kernels.h", "include/fovea/fixedpoint.h", "include/fovea/fp16.h", "include/fovea/model.h",
+    "include/fovea/status.h",  "runtime/platform/npy_frame.c", "runtime/platform/npy_frame.h",
+    "runtime/platform/plat_error.c", "runtime/platform/plat_error.h",
+};
+
+const fv_embedded_file *fv_embedded_find(const char *path) {
+  for (size_t i = 0; i < fv_embedded_count; i++)
+    if (!strcmp(fv_embedded_files[i].path, path)) return &fv_embedded_files[i];
+  return NULL;
+}
+
+/* --- names ------------------------------------------------------------------------- */
+
+static void c_ident(const char *name, char *out, size_t size) {
+  size_t j = 0;
+  for (const char *p = name; *p && j + 1 < size; p++) {
+    char ch = *p;
+    int ok = (ch >= 'a' && ch <= 'z') || (ch >= 'A' && ch <= 'Z') || (ch >= '0' && ch <= '9');
+    if (!ok && (j == 0 || out[j - 1] == '_')) continue;
+    out[j++] = ok ? ch : '_';
+  }
+  while (j > 0 && out[j - 1] == '_') j--;
+  out[j] = 0;
+}
+
+/* Offset macro of tensor t: OFF_<index>_<name>. */
+static void off_name(const fv_graph *g, int t, char *out, size_t size) {
+  char id[48];
+  c_ident(g->tensors[t].name, id, sizeof id);
+  snprintf(out, size, "OFF_T%d%s%s", t, id[0] ? "_" : "", id);
+}
+
+static const char *ctype(fv_storage s) { return s == FV_STORE_S8 ? "int8_t" : "float"; }
+static int elem_bytes(fv_storage s) { return s == FV_STORE_S8 ? 1 : 4; }
+
+/* Expression for tensor t's memory: a weight array or a typed pointer into the arena/state. */
+static void buf_expr(const emitter *e, int t, char *out, size_t size) {
+  const fv_tensor *ts = &e->g->tensors[t];
+  if (ts->data) {
+    snprintf(out, size, "t%d_const", t);
+    return;
+  }
+  int b = e->plan->tensor_buf[t];
+  char off[96];
+  off_name(e->g, t, off, sizeof off);
+  const char *region = b >= 0 && e->plan->bufs[b].region == FV_REGION_STATE ? "S" : "A";
+  snprintf(out, size, "((%s *)(%s + %s))", ctype(ts->storage), region, off);
+}
+
+/* A float literal that reads back as exactly v. */
+static const char *float_lit(float v, char buf[40]) {
+  if (isnan(v)) return "NAN";
+  if (isinf(v)) return v > 0 ? "INFINITY" : "-INFINITY";
+  int n = snprintf(buf, 40, "%.9g", v);
+  if (!strpbrk(buf, ".e")) snprintf(buf + n, (size_t)(40 - n), ".0");
+  strcat(buf, "f");
+  return buf;
+}
+
+static void print_float(FILE *f, float v) {
+  char buf[40];
+  fputs(float_lit(v, buf), f);
+}
+
+static void dims4(const fv_graph *g, int t, int64_t d[4]) { fv_tensor_dims4(&g->tensors[t], d); }
+
+static void shape_text(const fv_graph *g, int t, char *out, size_t size) {
+  const fv_tensor *ts = &g->tensors[t];
+  size_t len = 0;
+  out[0] = 0;
+  for (int i = 0; i < ts->rank && len < size; i++)
+    len += (size_t)snprintf(out + len, size - len, "%s%lld", i ? "x" : "", (long long)ts->dims[i]);
+}
+
+/* --- weights.c -------------------------------------------------------------------- */
+
+typedef enum { A_F32, A_S8, A_S32, A_RQ } array_kind;
+
+static void emit_array(emitter *e, const char *name, array_kind k, const void *data, int64_t n) {
+  static const char *const types[] = {"float", "int8_t", "int32_t", "fv_requant"};
+  fprintf(e->w, "\nconst %s %s[%lld] FV_ALIGNED = {", types[k], name, (long long)(n ? n : 1));
+  for (int64_t i = 0; i < n; i++) {
+    if (i % (k == A_RQ ? 4 : 12) == 0) fputs("\n  ", e->w);
+    switch (k) {
+    case A_F32: print_float(e->w, ((const float *)data)[i]); break;
+    case A_S8: fprintf(e->w, "%d", ((const int8_t *)data)[i]); break;
+    case A_S32: fprintf(e->w, "%d", ((const int32_t *)data)[i]); break;
+    case A_RQ: fprintf(e->w, "{%d, %d}", ((const fv_requant *)data)[i].m, ((const fv_requant *)data)[i].n); break;
+    }
+    fputs(i + 1 < n ? ", " : "", e->w);
+  }
+  if (!n) fputs("0", e->w);
+  fputs("\n};\n", e->w);
+  fprintf(e->h, "extern const %s %s[%lld];\n", types[k], name, (long long)(n ? n : 1));
+}
+
+/* Constant operands as the node reads them, named t<index>_const (node-specific
+ * ones n<index>_*). */
+static void emit_constants(emitter *e, int ni, char *emitted) {
+  const fv_graph *g = e->g;
+  const fv_node *n = &g->nodes[ni];
+  char name[64];
+  const fv_s8_node *s = n->s8;
+  if (n->op == FV_OP_CONVERT) return;
+  if (n->precision == FV_STORE_S8 && s) {
+    int64_t oc = n->op == FV_OP_CONV ? g->tensors[n->outputs[0]].dims[1] : 0;
+    if (n->op == FV_OP_CONV) {
+      snprintf(name, sizeof name, "n%d_w", ni);
+      emit_array(e, name, A_S8, s->weights, fv_tensor_count(&g->tensors[n->inputs[1]]));
+      snprintf(name, sizeof name, "n%d_bias", ni);
+      emit_array(e, name, A_S32, s->bias, oc);
+      snprintf(name, sizeof name, "n%d_rq", ni);
+      emit_array(e, name, A_RQ, s->rq_pos, oc);
+      if (s->rq_neg != s->rq_pos) {
+        snprintf(name, sizeof name, "n%d_rq_neg", ni);
+        emit_array(e, name, A_RQ, s->rq_neg, oc);
+      }
+    }
+    for (int k = 0; k < 2; k++)
+      if (s->consts[k]) {
+        snprintf(name, sizeof name, "n%d_const%d", ni, k);
+        emit_array(e, name, A_S8, s->consts[k], fv_tensor_count(&g->tensors[n->inputs[k]]));
+      }
+    if (s->rq_by_count) {
+      snprintf(name, sizeof name, "n%d_rq_count", ni);
+      emit_array(e, name, A_RQ, s->rq_by_count, (int64_t)n->attrs.kernel[0] * n->attrs.kernel[1]);
+    }
+    if (n->op != FV_OP_CONV && n->op != FV_OP_ADD && n->op != FV_OP_SUB && n->op != FV_OP_MUL &&
+        n->op != FV_OP_DIV && n->op != FV_OP_CONCAT && n->op != FV_OP_AVGPOOL && n->op != FV_OP_MAXPOOL &&
+        n->op != FV_OP_PAD && n->op != FV_OP_SLICE && n->op != FV_OP_IDENTITY && n->op != FV_OP_RESIZE &&
+        n->op != FV_OP_UPSAMPLE && n->op != FV_OP_SPACE_TO_DEPTH && n->op != FV_OP_DEPTH_TO_SPACE) {
+      snprintf(name, sizeof name, "n%d_lut", ni);
+      emit_array(e, name, A_S8, s->lut, 256);
+    }
+    return;
+  }
+  /* only operators that read constant operands as values (not shapes, scales, pads) */
+  int reads_values = n->op == FV_OP_CONV || n->op == FV_OP_CONCAT || n->op == FV_OP_ADD || n->op == FV_OP_SUB ||
+                     n->op == FV_OP_MUL || n->op == FV_OP_DIV || n->op == FV_OP_MAX || n->op == FV_OP_MIN ||
+                     (n->op == FV_OP_POW && n->num_inputs == 2);
+  for (int k = 0; reads_values && k < n->num_inputs; k++) {
+    int t = n->inputs[k];
+    if (t < 0 || !g->tensors[t].data || g->tensors[t].dtype != FV_DTYPE_FLOAT32) continue;
+    if (n->op == FV_OP_CONV && k == 1 && n->precision == FV_STORE_F16) {
+      snprintf(name, sizeof name, "n%d_w", ni);
+      emit_array(e, name, A_F32, n->f16_weights, fv_tensor_count(&g->tensors[t]));
+      continue;
+    }
+    if (emitted[t]) continue;
+    emitted[t] = 1;
+    snprintf(name, sizeof name, "t%d_const", t);
+    int64_t count = fv_tensor_count(&g->tensors[t]);
+    float *v = malloc((size_t)(count ? count : 1) * sizeof *v);
+    if (!v) continue;
+    memcpy(v, g->tensors[t].data, (size_t)count * sizeof *v);
+    if (n->precision == FV_STORE_F16 && !(n->op == FV_OP_CONV && k == 2)) fv_round_f16_ref(v, (size_t)count);
+    emit_array(e, name, A_F32, v, count);
+    free(v);
+  }
+}
+
+/* --- model.c: one call per layer --------------------------------------------------- */
+
+static void emit_dims(emitter *e, const char *name, const int64_t d[4]) {
+  fprintf(e->c, "  static const int64_t %s[4] = {%lld, %lld, %lld, %lld};\n", name, (long long)d[0], (long long)d[1],
+          (long long)d[2], (long long)d[3]);
+}
+
+static void conv_geom(FILE *f, const fv_graph *g, const fv_node *n) {
+  const fv_tensor *x = &g->tensors[n->inputs[0]], *y = &g->tensors[n->outputs[0]];
+  fprintf(f, "{%d, %d, %d, %d, %d, %d, %d, %d, %d, %d, %d, %d, %d, %d, {%d, ", (int)x->dims[1], (int)x->dims[2],
+          (int)x->dims[3], (int)y->dims[1], (int)y->dims[2], (int)y->dims[3], n->attrs.kernel[0], n->attrs.kernel[1],
+          n->attrs.stride[0], n->attrs.stride[1], n->attrs.pads[0], n->attrs.pads[1], n->attrs.dilation[0],
+          n->attrs.dilation[1], (int)n->act.op);
+  print_float(f, n->act.alpha);
+  fputs(", ", f);
+  print_float(f, n->act.beta);
+  fputs("}}", f);
+}
+
+static const char *binary_name(fv_op op) {
+  switch (op) {
+  case FV_OP_SUB: return "FV_BINARY_SUB";
+  case FV_OP_MUL: return "FV_BINARY_MUL";
+  case FV_OP_DIV: return "FV_BINARY_DIV";
+  case FV_OP_MAX: return "FV_BINARY_MAX";
+  case FV_OP_MIN: return "FV_BINARY_MIN";
+  case FV_OP_POW: return "FV_BINARY_POW";
+  default: return "FV_BINARY_ADD";
+  }
+}
+
+static fv_status emit_node(emitter *e, int ni, fv_error *err) {
+  const fv_graph *g = e->g;
+  const fv_node *n = &g->nodes[ni];
+  FILE *c = e->c;
+  int s8 = n->precision == FV_STORE_S8 && n->op != FV_OP_CONVERT;
+  const fv_tensor *yt = &g->tensors[n->outputs[0]];
+  char x[160], y[160], b[160] = "", shape[64];
+  buf_expr(e, n->inputs[0], x, sizeof x);
+  buf_expr(e, n->outputs[0], y, sizeof y);
+  if (n->num_inputs > 1 && n->inputs[1] >= 0) buf_expr(e, n->inputs[1], b, sizeof b);
+  shape_text(g, n->outputs[0], shape, sizeof shape);
+  int64_t xd[4], yd[4], bd[4] = {1, 1, 1, 1};
+  dims4(g, n->inputs[0], xd);
+  dims4(g, n->outputs[0], yd);
+  if (b[0]) dims4(g, n->inputs[1], bd);
+  int64_t count = fv_tensor_count(yt);
+  const char *prec = n->precision == FV_STORE_S8 ? "int8" : n->precision == FV_STORE_F16 ? "fp16" : "fp32";
+  fprintf(c, "\n  /* %s  %s%s%s", n->name, fv_op_name(n->op), n->act_name ? "+" : "", n->act_name ? fv_op_name(n->act_op) : "");
+  if (n->op == FV_OP_CONV)
+    fprintf(c, " %dx%d%s  %lld->%lld", n->attrs.kernel[0], n->attrs.kernel[1], n->attrs.stride[0] > 1 ? "/2" : "",
+            (long long)xd[1], (long long)yd[1]);
+  fprintf(c, "  %s  %s", shape, prec);
+  if (n->macs) fprintf(c, "  %.1f MMAC", (double)n->macs * 1e-6);
+  if (s8) fprintf(c, "  (out scale %.6g, zero point %d)", yt->q.scale, yt->q.zero_point);
+  fputs(" */\n  {\n", c);
+  int64_t pad_or_elem = elem_bytes(n->precision);
+  switch (n->op) {
+  case FV_OP_CONV:
+    if (s8) {
+      const fv_tensor *xt = &g->tensors[n->inputs[0]];
+      fprintf(c, "    static const fv_conv2d_s8_params p = {");
+      conv_geom(c, g, n);
+      fprintf(c, ", %d, %d, %d, %d, n%d_bias, n%d_rq, n%d_rq%s};\n", xt->q.zero_point, yt->q.zero_point, n->s8->out_min,
+              n->s8->out_max, ni, ni, ni, n->s8->rq_neg != n->s8->rq_pos ? "_neg" : "");
+      fprintf(c, "    fv_conv2d_s8_ref(&p, %s, n%d_w, %s);\n", x, ni, y);
+      e->used |= K_CONV_S8;
+    } else {
+      char bias[160] = "NULL", w[160];
+      if (n->num_inputs > 2 && n->inputs[2] >= 0) buf_expr(e, n->inputs[2], bias, sizeof bias);
+      if (n->precision == FV_STORE_F16) snprintf(w, sizeof w, "n%d_w", ni);
+      else snprintf(w, sizeof w, "%s", b);
+      fputs("    static const fv_conv2d_params p = ", c);
+      conv_geom(c, g, n);
+      fprintf(c, ";\n    fv_conv2d_f32_ref(&p, %s, %s, %s, %s);\n", x, w, bias, y);
+      e->used |= K_CONV_F32;
+    }
+    break;
+  case FV_OP_MAXPOOL:
+  case FV_OP_AVGPOOL:
+    fprintf(c, "    static const fv_pool2d_params p = {%s, %d, %d, %d, %d, %d, %d, %d, %d, %d, %d, %d, %d};\n",
+            n->op == FV_OP_MAXPOOL ? "FV_POOL_MAX" : "FV_POOL_AVG", (int)xd[1], (int)xd[2], (int)xd[3], (int)yd[2],
+            (int)yd[3], n->attrs.kernel[0], n->attrs.kernel[1], n->attrs.stride[0], n->attrs.stride[1], n->attrs.pads[0],
+            n->attrs.pads[1], n->attrs.count_include_pad);
+    if (s8) {
+      char rq[32] = "NULL";
+      if (n->s8->rq_by_count) snprintf(rq, sizeof rq, "n%d_rq_count", ni);
+      fprintf(c, "    fv_pool2d_s8_ref(&p, %d, %s, %d, %s, %s);\n", g->tensors[n->inputs[0]].q.zero_point, rq,
+              yt->q.zero_point, x, y);
+      e->used |= K_POOL_S8;
+    } else {
+      fprintf(c, "    fv_pool2d_f32_ref(&p, %s, %s);\n", x, y);
+      e->used |= K_POOL_F32;
+    }
+    break;
+  case FV_OP_RESIZE:
+  case FV_OP_UPSAMPLE:
+    fprintf(c, "    static const fv_resize_params p = {%d, %d, %d, %d, %d, %d, %d, %d, ", (int)n->attrs.resize_mode,
+            (int)n->attrs.coord, (int)n->attrs.nearest, (int)xd[1], (int)xd[2], (int)xd[3], (int)yd[2], (int)yd[3]);
+    print_float(c, n->attrs.scale_h);
+    fputs(", ", c);
+    print_float(c, n->attrs.scale_w);
+    fputs("};\n", c);
+    if (n->attrs.resize_mode == FV_RESIZE_NEAREST) fprintf(c, "    fv_resize_nearest_ref(&p, %lld, %s, %s);\n", (long long)pad_or_elem, x, y);
+    else fprintf(c, "    fv_resize_f32_ref(&p, %s, %s);\n", x, y);
+    e->used |= K_RESIZE;
+    break;
+  case FV_OP_CONCAT: {
+    int axis = n->attrs.axis + (4 - yt->rank);
+    emit_dims(e, "yd", yd);
+    int64_t off = 0;
+    for (int k = 0; k < n->num_inputs; k++) {
+      char xk[160], dn[16];
+      int64_t d[4];
+      buf_expr(e, n->inputs[k], xk, sizeof xk);
+      dims4(g, n->inputs[k], d);
+      int64_t inner = 1;
+      for (int i = axis + 1; i < 4; i++) inner *= d[i];
+      if (s8 && !n->s8->in_copy[k]) {
+        if (yd[0] != 1 || axis != 1)
+          return fv_fail(err, FV_ERR_UNSUPPORTED, "%s: node \"%s\": int8 Concat with rescaling only along channels",
+                         g->path, n->name);
+        const fv_tensor *it = &g->tensors[n->inputs[k]];
+        fprintf(c, "    fv_requantize_s8_ref(%s, %lld, %d, (fv_requant){%d, %d}, %d, %s + %lld);\n", xk,
+                (long long)fv_tensor_count(it), it->q.zero_point, n->s8->in_rq[k].m, n->s8->in_rq[k].n, yt->q.zero_point, y,
+                (long long)(off * inner));
+        e->used |= K_ELTWISE_S8;
+      } else {
+        snprintf(dn, sizeof dn, "d%d", k);
+        emit_dims(e, dn, d);
+        fprintf(c, "    fv_concat_part_ref(%s, %s, %d, %lld, %s, yd, %lld);\n", xk, dn, axis, (long long)off, y,
+                (long long)pad_or_elem);
+        e->used |= K_COPY;
+      }
+      off += d[axis];
+    }
+    break;
+  }
+  case FV_OP_SPACE_TO_DEPTH:
+  case FV_OP_DEPTH_TO_SPACE:
+    fprintf(c, "    fv_%s_ref(%s, %d, %d, %d, %d, %lld, %s, %s);\n",
+            n->op == FV_OP_SPACE_TO_DEPTH ? "space_to_depth" : "depth_to_space",
+            n->attrs.order == FV_SHUFFLE_CRD ? "FV_SHUFFLE_CRD" : "FV_SHUFFLE_DCR", n->attrs.block, (int)xd[1], (int)xd[2],
+            (int)xd[3], (long long)pad_or_elem, x, y);
+    e->used |= K_SHUFFLE;
+    break;
+  case FV_OP_SLICE:
+    emit_dims(e, "xd", xd);
+    emit_dims(e, "yd", yd);
+    emit_dims(e, "start", n->attrs.slice_start);
+    emit_dims(e, "step", n->attrs.slice_step);
+    fprintf(c, "    fv_slice_ref(%s, xd, start, step, %s, yd, %lld);\n", x, y, (long long)pad_or_elem);
+    e->used |= K_COPY;
+    break;
+  case FV_OP_PAD:
+    emit_dims(e, "xd", xd);
+    emit_dims(e, "yd", yd);
+    emit_dims(e, "before", n->attrs.pad_before);
+    if (s8) fprintf(c, "    static const int8_t value = %d;\n", n->s8->pad_value);
+    else {
+      fputs("    static const float value = ", c);
+      print_float(c, n->attrs.pad_value);
+      fputs(";\n", c);
+    }
+    fprintf(c, "    fv_pad_ref(%s, xd, before, &value, %s, yd, %lld);\n", x, y, (long long)pad_or_elem);
+    e->used |= K_COPY;
+    break;
+  case FV_OP_IDENTITY:
+    fprintf(c, "    memcpy(%s, %s, %lld);\n", y, x, (long long)(count * pad_or_elem));
+    break;
+  case FV_OP_CONVERT: {
+    const fv_tensor *xt = &g->tensors[n->inputs[0]];
+    char fb[40];
+    if (yt->storage == FV_STORE_S8) {
+      fprintf(c, "    fv_quantize_s8_ref(%s, %lld, %s, %d, %s);\n", x, (long long)count, float_lit(yt->q.scale, fb), yt->q.zero_point, y);
+    } else {
+      if (xt->storage == FV_STORE_S8)
+        fprintf(c, "    fv_dequantize_s8_ref(%s, %lld, %s, %d, %s);\n", x, (long long)count, float_lit(xt->q.scale, fb), xt->q.zero_point, y);
+      else fprintf(c, "    memcpy(%s, %s, %lld);\n", y, x, (long long)(count * 4));
+      if (yt->storage == FV_STORE_F16) fprintf(c, "    fv_round_f16_ref(%s, %lld);\n", y, (long long)count), e->used |= K_FP16;
+    }
+    e->used |= K_QUANTIZE;
+    break;
+  }
+  case FV_OP_ADD: case FV_OP_SUB: case FV_OP_MUL: case FV_OP_DIV: case FV_OP_MAX: case FV_OP_MIN:
+  binary:
+    emit_dims(e, "ad", xd);
+    emit_dims(e, "bd", bd);
+    emit_dims(e, "yd", yd);
+    if (s8) {
+      char a8[160], b8[160];
+      for (int k = 0; k < 2; k++) {
+        char *dst = k ? b8 : a8;
+        if (n->s8->consts[k]) snprintf(dst, sizeof a8, "n%d_const%d", ni, k);
+        else buf_expr(e, n->inputs[k], dst, sizeof a8);
+      }
+      if (n->op == FV_OP_ADD || n->op == FV_OP_SUB) {
+        const fv_add_s8_params *p = &n->s8->add;
+        fprintf(c, "    static const fv_add_s8_params p = {%d, %d, %d, %d, %d, %d, %d, %d};\n", p->a_zp, p->b_zp, p->out_zp,
+                p->ka, p->kb, p->n, p->out_min, p->out_max);
+        fprintf(c, "    fv_add_s8_ref(&p, %s, ad, %s, bd, %s, yd);\n", a8, b8, y);
+      } else {
+        const fv_mul_s8_params *p = &n->s8->mul;
+        fprintf(c, "    static const fv_mul_s8_params p = {%d, %d, %d, {%d, %d}, %d, %d};\n", p->a_zp, p->b_zp, p->out_zp,
+                p->rq.m, p->rq.n, p->out_min, p->out_max);
+        fprintf(c, "    fv_mul_s8_ref(&p, %s, ad, %s, bd, %s, yd);\n", a8, b8, y);
+      }
+      e->used |= K_ELTWISE_S8;
+    } else {
+      fprintf(c, "    fv_binary_f32_ref(%s, %s, ad, %s, bd, %s, yd);\n", binary_name(n->op), x, b, y);
+      e->used |= K_BINARY_F32;
+    }
+    break;
+  default:
+    if (n->op == FV_OP_POW && n->num_inputs == 2) goto binary;
+    if (n->op == FV_OP_BATCHNORM)
+      return fv_fail(err, FV_ERR_UNSUPPORTED, "%s: node \"%s\": a BatchNormalization not folded into a Conv", g->path, n->name);
+    if (s8) {
+      fprintf(c, "    fv_lut_s8_ref(n%d_lut, %s, %s, %lld);\n", ni, x, y, (long long)count);
+      e->used |= K_ELTWISE_S8;
+    } else {
+      fv_activation a = fv_node_activation(n);
+      if (n->op == FV_OP_FLOOR) a.op = FV_UNARY_FLOOR;
+      fprintf(c, "    static const fv_activation act = {%d, ", (int)a.op);
+      print_float(c, a.alpha);
+      fputs(", ", c);
+      print_float(c, a.beta);
+      fprintf(c, "};\n    fv_unary_f32_ref(act, %s, %s, %lld);\n", x, y, (long long)count);
+      e->used |= K_UNARY_F32;
+    }
+    break;
+  }
+  if (n->precision == FV_STORE_F16 && n->op != FV_OP_CONVERT) {
+    fprintf(c, "    fv_round_f16_ref(%s, %lld);\n", y, (long long)count);
+    e->used |= K_FP16;
+  }
+  fputs("  }\n  FV_AFTER_LAYER(", c);
+  fprintf(c, "%d);\n", e->plan->node_step[ni]);
+  return FV_OK;
+}
+
+/* --- files ------------------------------------------------------------------------- */
+
+static fv_status make_dirs(const char *path, fv_error *err) {
+  char buf[4096];
+  snprintf(buf, sizeof buf, "%s", path);
+  for (char *p = buf + 1; *p; p++)
+    if (*p == '/') {
+      *p = 0;
+      if (mkdir(buf, 0777) && errno != EEXIST) return fv_fail(err, FV_ERR_IO, "%s: cannot create: %s", buf, strerror(errno));
+      *p = '/';
+    }
+  if (mkdir(buf, 0777) && errno != EEXIST) return fv_fail(err, FV_ERR_IO, "%s: cannot create: %s", buf, strerror(errno));
+  return FV_OK;
+}
+
+static fv_status write_text(const char *dir, const char *name, const char *data, size_t size, fv_error *err) {
+  char path[4096], tmp[4200];
+  snprintf(path, sizeof path, "%s/%s", dir, name);
+  char *slash = strrchr(path, '/');
+  *slash = 0;
+  fv_status st = make_dirs(path, err);
+  *slash = '/';
+  if (st) return st;
+  snprintf(tmp, sizeof tmp, "%s.tmp", path);
+  FILE *f = fopen(tmp, "wb");
+  if (!f) return fv_fail(err, FV_ERR_IO, "%s: cannot create: %s", tmp, strerror(errno));
+  int ok = fwrite(data, 1, size, f) == size;
+  ok &= fclose(f) == 0;
+  if (!ok || rename(tmp, path)) {
+    remove(tmp);
+    return fv_fail(err, FV_ERR_IO, "%s: write failed: %s", path, strerror(errno));
+  }
+  return FV_OK;
+}
+
+static fv_status copy_embedded(const char *dir, const char *path, fv_error *err) {
+  const fv_embedded_file *f = fv_embedded_find(path);
+  if (!f) return fv_fail(err, FV_ERR_IO, "%s: not embedded in this fovea binary", path);
+  /* runtime/kernels/x.c -> fovea/kernels/x.c; include/fovea/x.h -> fovea/include/fovea/x.h */
+  char out[512];
+  if (!strncmp(path, "include/", 8)) snprintf(out, sizeof out, "fovea/%s", path);
+  else snprintf(out, sizeof out, "fovea/%s", strchr(path, '/') + 1);  /* runtime/, codegen/ */
+  return write_text(dir, out, f->data, f->size, err);
+}
+
+/* Reads back a temporary file into memory (the emitter writes through FILE*). */
+static char *slurp(FILE *f, size_t *size) {
+  long n = ftell(f);
+  if (n < 0) return NULL;
+  char *buf = malloc((size_t)n + 1);
+  rewind(f);
+  if (buf && fread(buf, 1, (size_t)n, f) != (size_t)n) {
+    free(buf);
+    return NULL;
+  }
+  *size = (size_t)n;
+  return buf;
+}
+
+static const char *binding_of(const fv_graph *g, int t) {
+  char key[600];
+  snprintf(key, sizeof key, "fovea.bind.%s", g->tensors[t].name);
+  return fv_graph_meta(g, key);
+}
+
+static int is_state_io(const fv_graph *g, int t) {
+  for (int i = 0; i < g->num_states; i++)
+    if (g->states[i].input == t || g->states[i].output == t) return 1;
+  return 0;
+}
+
+static void emit_io_table(FILE *c, const fv_graph *g, const char *name, const int *ts, int n) {
+  fprintf(c, "static const fv_model_io %s[%d] = {\n", name, n ? n : 1);
+  for (int i = 0; i < n; i++) {
+    int64_t d[4];
+    fv_tensor_dims4(&g->tensors[ts[i]], d);
+    const char *b = binding_of(g, ts[i]);
+    fprintf(c, "  {\"%s\", {%lld, %lld, %lld, %lld}, %s%s%s, %d},\n", g->tensors[ts[i]].name, (long long)d[0],
+            (long long)d[1], (long long)d[2], (long long)d[3], b ? "\"" : "", b ? b : "NULL", b ? "\"" : "",
+            is_state_io(g, ts[i]));
+  }
+  fputs("};\n", c);
+}
+
+fv_status fv_emit(const fv_graph *g, const fv_mem_plan *plan, const fv_emit_opts *o, const char *dir, fv_error *err) {
+  fv_status st = make_dirs(dir, err);
+  if (st) return st;
+  FILE *body = tmpfile();  /* the layer calls, written before the header that precedes them */
+  emitter e = {g, plan, o, tmpfile(), tmpfile(), tmpfile(), 0};
+  char *emitted = calloc((size_t)g->num_tensors + 1, 1);
+  int *ins = malloc(sizeof(int) * (size_t)(g->num_inputs + 1)), *outs = malloc(sizeof(int) * (size_t)(g->num_outputs + 1));
+  if (!e.c || !e.w || !e.h || !body || !emitted || !ins || !outs) {
+    st = fv_fail(err, FV_ERR_IO, "%s: cannot create temporary files", dir);
+    goto done;
+  }
+  fputs("/* Weights of the model, generated by fovea compile: do not edit. */\n#include <math.h>\n#include <stdint.h>\n\n"
+        "#include \"weights.h\"\n", e.w);
+  fputs("/* Declarations of weights.c: generated by fovea compile. */\n#ifndef MODEL_WEIGHTS_H\n#define MODEL_WEIGHTS_H\n\n"
+        "#include <stdint.h>\n\n#include \"fovea/fixedpoint.h\"\n\n#define FV_ALIGNED __attribute__((aligned(64)))\n\n", e.h);
+  FILE *model_c = e.c;
+  e.c = body;
+  for (int s = 0; !st && s < plan->num_steps; s++) {
+    emit_constants(&e, plan->steps[s], emitted);
+    st = emit_node(&e, plan->steps[s], err);
+  }
+  e.c = model_c;
+  fputs("\n#endif\n", e.h);
+  if (st) goto done;
+  FILE *c = e.c;
+  fprintf(c, "/* %s: generated by fovea compile from %s -- do not edit.\n", o->model_name, o->source);
+  fprintf(c, " * precision %s, board %s (%s)\n", o->precision, o->board ? o->board->name : "host", o->board ? o->board->desc : "");
+  fprintf(c, " * arena %lld bytes (lower bound %lld, %.3fx), state %lld bytes; %d layers.\n */\n",
+          (long long)plan->arena_size, (long long)plan->lower_bound,
+          plan->lower_bound ? (double)plan->arena_size / (double)plan->lower_bound : 1.0, (long long)plan->state_size,
+          plan->num_steps);
+  fputs("#include <math.h>\n#include <stdint.h>\n#include <string.h>\n\n#include \"fovea/fp16.h\"\n#include \"fovea/kernels.h\"\n"
+        "#include \"model.h\"\n#include \"weights.h\"\n\n", c);
+  fputs("/* Arena and state offsets: one per tensor, from the memory plan. */\n", c);
+  for (int t = 0; t < g->num_tensors; t++) {
+    int b = plan->tensor_buf[t];
+    if (b < 0) continue;
+    char off[96], shape[64];
+    off_name(g, t, off, sizeof off);
+    shape_text(g, t, shape, sizeof shape);
+    const fv_mem_buf *bf = &plan->bufs[b];
+    fprintf(c, "#define %-40s %8lld  /* %s %s %s, %lld bytes, steps %d..%d */\n", off, (long long)bf->offset,
+            bf->region == FV_REGION_STATE ? "state" : "arena", shape,
+            g->tensors[t].storage == FV_STORE_S8 ? "int8" : "float", (long long)bf->bytes, bf->first, bf->last);
+  }
+  fputs("\n/* FV_ARENA_POISON: fill what dies after each step, so a wrong offset shows. */\n"
+        "#ifdef FV_ARENA_POISON\nvoid fv_arena_poison(unsigned char *arena, int step);\n"
+        "#define FV_AFTER_LAYER(step) fv_arena_poison(A, step)\n#else\n#define FV_AFTER_LAYER(step) ((void)0)\n#endif\n\n", c);
+  fputs("typedef struct model_context {\n  unsigned char *arena, *state;\n} model_context;\n\n", c);
+  fputs("static void model_reset(void *context) {\n  unsigned char *S = ((model_context *)context)->state;\n", c);
+  for (int i = 0; i < g->num_states; i++) {
+    int t = g->states[i].input;
+    if (plan->tensor_buf[t] < 0) continue;
+    char off[96];
+    off_name(g, t, off, sizeof off);
+    const fv_tensor *ts = &g->tensors[t];
+    if (ts->storage == FV_STORE_S8)
+      fprintf(c, "  memset(S + %s, %d, %lld);  /* zero is the zero point */\n", off, ts->q.zero_point, (long long)fv_tensor_count(ts));
+    else fprintf(c, "  memset(S + %s, 0, %lld);\n", off, (long long)fv_tensor_count(ts) * 4);
+  }
+  fputs("  (void)S;\n}\n\n", c);
+  fputs("static int model_init(void *context, void *arena, void *state) {\n  model_context *ctx = context;\n"
+        "  ctx->arena = arena;\n  ctx->state = state;\n  model_reset(ctx);\n  return 0;\n}\n\n", c);
+  fputs("#ifdef FV_ARENA_POISON\n/* Bytes of each arena buffer whose last step is `step`. */\nvoid fv_arena_poison(unsigned char *arena, int step) {\n  switch (step) {\n", c);
+  for (int s = 0; s < plan->num_steps; s++) {
+    int any = 0;
+    for (int b = 0; b < plan->num_bufs; b++) {
+      const fv_mem_buf *bf = &plan->bufs[b];
+      if (bf->region != FV_REGION_ARENA || bf->last != s || bf->state_copy || fv_graph_is_output(g, bf->tensor)) continue;
+      if (!any) fprintf(c, "  case %d:\n", s), any = 1;
+      fprintf(c, "    memset(arena + %lld, 0xa5, %lld);\n", (long long)bf->offset, (long long)bf->bytes);
+    }
+    if (any) fputs("    break;\n", c);
+  }
+  fputs("  default: break;\n  }\n}\n#endif\n\n", c);
+  fputs("static int model_run(void *context, const float *const *inputs, float *const *outputs) {\n"
+        "  model_context *ctx = context;\n  unsigned char *A = ctx->arena, *S = ctx->state;\n  (void)S;\n", c);
+  int k = 0, nin = 0, nout = 0;
+  for (int i = 0; i < g->num_inputs; i++) {
+    int t = g->inputs[i];
+    if (is_state_io(g, t)) continue;
+    ins[nin++] = t;
+    char expr[160];
+    if (plan->tensor_buf[t] < 0) {
+      k++;
+      continue;
+    }
+    buf_expr(&e, t, expr, sizeof expr);
+    fprintf(c, "  memcpy(%s, inputs[%d], %lld);  /* %s */\n", expr, k++, (long long)fv_tensor_count(&g->tensors[t]) * 4,
+            g->tensors[t].name);
+  }
+  size_t body_size;
+  char *body_text = slurp(body, &body_size);
+  if (!body_text) {
+    st = fv_fail(err, FV_ERR_IO, "%s: cannot read back the generated code", dir);
+    goto done;
+  }
+  fwrite(body_text, 1, body_size, c);
+  free(body_text);
+  for (int i = 0; i < g->num_states; i++) {
+    int bo = plan->tensor_buf[g->states[i].output], bi = plan->tensor_buf[g->states[i].input];
+    if (bo < 0 || bi < 0 || !plan->bufs[bo].state_copy) continue;
+    char off_in[96], off_out[96];
+    off_name(g, g->states[i].input, off_in, sizeof off_in);
+    off_name(g, g->states[i].output, off_out, sizeof off_out);
+    fprintf(c, "\n  memcpy(S + %s, A + %s, %lld);  /* state for the next frame */\n", off_in, off_out, (long long)plan->bufs[bo].bytes);
+  }
+  k = 0;
+  for (int i = 0; i < g->num_outputs; i++) {
+    int t = g->outputs[i];
+    if (is_state_io(g, t)) continue;
+    outs[nout++] = t;
+    char expr[160], fb[40];
+    buf_expr(&e, t, expr, sizeof expr);
+    const fv_tensor *ts = &g->tensors[t];
+    if (ts->storage == FV_STORE_S8)
+      fprintf(c, "  fv_dequantize_s8_ref(%s, %lld, %s, %d, outputs[%d]);  /* %s */\n", expr, (long long)fv_tensor_count(ts),
+              float_lit(ts->q.scale, fb), ts->q.zero_point, k++, ts->name), e.used |= K_QUANTIZE;
+    else fprintf(c, "  memcpy(outputs[%d], %s, %lld);  /* %s */\n", k++, expr, (long long)fv_tensor_count(ts) * 4, ts->name);
+  }
+  fputs("  return 0;\n}\n\n", c);
+  emit_io_table(c, g, "model_inputs", ins, nin);
+  emit_io_table(c, g, "model_outputs", outs, nout);
+  fprintf(c, "\nconst fv_model fv_compiled_model = {\n  \"%s\", \"%s\", %d, %d, model_inputs, model_outputs,\n"
+             "  sizeof(model_context), MODEL_ARENA_SIZE, MODEL_STATE_SIZE, %d,\n  model_init, model_reset, model_run,\n};\n",
+          o->model_name, o->precision, nin, nout, FV_PLAN_ALIGN);
+  size_t n;
+  char *text;
+  if (!st && (text = slurp(c, &n))) st = write_text(dir, "model.c", text, n, err), free(text);
+  if (!st && (text = slurp(e.w, &n))) st = write_text(dir, "weights.c", text, n, err), free(text);
+  if (!st && (text = slurp(e.h, &n))) st = write_text(dir, "weights.h", text, n, err), free(text);
+  if (!st) {
+    char h[2048];
+    int len = snprintf(h, sizeof h,
+                       "/* %s: generated by fovea compile from %s -- do not edit. */\n#ifndef MODEL_H\n#define MODEL_H\n\n"
+                       "#include \"fovea/model.h\"\n\n/* Bytes the caller provides (aligned to %d): scratch arena, reused every\n"
+                       " * frame, and the recurrent state, kept across frames. */\n#define MODEL_ARENA_SIZE %lld\n"
+                       "#define MODEL_STATE_SIZE %lld\n#define MODEL_ALIGN %d\n\nextern const fv_model fv_compiled_model;\n\n#endif\n",
+                       o->model_name, o->source, FV_PLAN_ALIGN, (long long)(plan->arena_size ? plan->arena_size : 1),
+                       (long long)(plan->state_size ? plan->state_size : 1), FV_PLAN_ALIGN);
+    st = write_text(dir, "model.h", h, (size_t)len, err);
+  }
+  for (size_t i = 0; !st && i < sizeof always_files / sizeof always_files[0]; i++) st = copy_embedded(dir, always_files[i], err);
+  for (size_t i = 0; !st && i < sizeof family_files / sizeof family_files[0]; i++)
+    if (e.used & family_files[i].family) st = copy_embedded(dir, family_files[i].file, err);
+  if (!st) st = copy_embedded(dir, "codegen/templates/model_run.c", err);
+  if (!st) {
+    char mk[2048];
+    int len = snprintf(mk, sizeof mk,
+                       "# %s: generated by fovea compile -- builds with the board's flags; honours CROSS_COMPILE.\n"
+                       "CROSS_COMPILE ?=\nCC := $(CROSS_COMPILE)gcc\nAR := $(CROSS_COMPILE)ar\n"
+                       "BOARD_CFLAGS ?= %s\nCFLAGS ?= -O2\n"
+                       "CFLAGS += -std=c11 -D_GNU_SOURCE -ffp-contract=off $(BOARD_CFLAGS) -I. -Ifovea/include -Ifovea/kernels -Ifovea/platform\n"
+                       "SRC := model.c weights.c $(wildcard fovea/kernels/*.c fovea/*.c)\n"
+                       "OBJ := $(SRC:.c=.o)\n\nall: model_run libmodel.a\n\n"
+                       "libmodel.a: $(OBJ)\n\t$(AR) rcs $@ $^\n\n"
+                       "model_run: fovea/templates/model_run.c fovea/platform/npy_frame.c fovea/platform/plat_error.c libmodel.a\n"
+                       "\t$(CC) $(CFLAGS) $(LDFLAGS) $^ -lm -o $@\n\n"
+                       "model_run_poison: fovea/templates/model_run.c fovea/platform/npy_frame.c fovea/platform/plat_error.c $(SRC)\n"
+                       "\t$(CC) $(CFLAGS) -DFV_ARENA_POISON $(LDFLAGS) $^ -lm -o $@\n\n"
+                       "clean:\n\trm -f $(OBJ) libmodel.a model_run model_run_poison\n",
+                       o->model_name, o->board_cflags ? o->board_cflags : "");
+    st = write_text(dir, "Makefile", mk, (size_t)len, err);
+  }
+done:
+  free(ins);
+  free(outs);
+  if (e.c) fclose(e.c);
+  if (e.w) fclose(e.w);
+  if (e.h) fclose(e.h);
+  if (body) fclose(body);
+  free(emitted);
+  return st;
+}

@@ -1,0 +1,23 @@
+/* The C emitter: a prepared, precision-assigned, lowered graph and its memory
+ * plan become a directory of plain C that a board's build compiles with
+ * nothing else (docs/codegen.md). */
+#ifndef FV_CODEGEN_EMIT_H
+#define FV_CODEGEN_EMIT_H
+
+#include "boards.h"
+#include "ir.h"
+#include "planner.h"
+
+typedef struct fv_emit_opts {
+  const char *model_name;      /* C identifier prefix and fv_model.name */
+  const char *source;          /* the ONNX file, for the header comment */
+  const char *precision;       /* "int8", "fp16", "fp32", "mixed" */
+  const fv_board *board;
+  const char *board_cflags;    /* BOARD_CFLAGS of the board profile */
+} fv_emit_opts;
+
+/* Writes DIR/model.c, model.h, weights.c, weights.h, model_run.c, Makefile and
+ * DIR/fovea/ (the runtime sources the model uses). */
+fv_status fv_emit(const fv_graph *g, const fv_mem_plan *plan, const fv_emit_opts *o, const char *dir, fv_error *err);
+
+#endif

@@ -1,0 +1,177 @@
+/* model_run: the runner of a generated model, with the I/O of `fovea run`.
+ *   model_run --input NAME=FILE.npy ... --out DIR        one frame; DIR/<output>.npy
+ *   model_run --frames 'GLOB' --out DIR                  each match is a directory holding
+ *                                                        <input>.npy per input; recurrent state
+ *                                                        carried; DIR/<frame>/<output>.npy
+ *   --repeat N    run every frame N times (a soak; outputs of the last run are written)
+ * Memory is allocated once at start-up; the arena has canary words at both
+ * ends, checked after every frame.  Built with -DFV_ARENA_POISON, dead buffers
+ * are also filled with 0xa5 after each layer. */
+#include <errno.h>
+#include <glob.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/stat.h>
+#include <time.h>
+
+#include "model.h"
+#include "npy_frame.h"
+
+#define CANARY 256
+#define MAX_IO 64
+
+static unsigned char *alloc_guarded(size_t size, size_t align) {
+  unsigned char *p = aligned_alloc(align, ((CANARY * 2 + size + align - 1) / align) * align);
+  if (!p) return NULL;
+  memset(p, 0xc5, CANARY);
+  memset(p + CANARY + size, 0xc5, CANARY);
+  return p + CANARY;
+}
+
+static int canaries_ok(const unsigned char *p, size_t size) {
+  for (size_t i = 0; i < CANARY; i++)
+    if (p[-1 - (long)i] != 0xc5 || p[size + i] != 0xc5) return 0;
+  return 1;
+}
+
+static size_t io_count(const fv_model_io *io) {
+  return (size_t)io->dims[0] * io->dims[1] * io->dims[2] * io->dims[3];
+}
+
+static double now_ms(void) {
+  struct timespec ts;
+  clock_gettime(CLOCK_MONOTONIC, &ts);
+  return ts.tv_sec * 1e3 + ts.tv_nsec * 1e-6;
+}
+
+static int cmp_double(const void *a, const void *b) {
+  double x = *(const double *)a, y = *(const double *)b;
+  return x < y ? -1 : x > y;
+}
+
+static int load_input(const fv_model_io *io, const char *path, float *dst) {
+  fv_npy_info info;
+  fv_error err = {0};
+  if (fv_npy_load(path, dst, io_count(io) * sizeof(float), &info, &err)) {
+    fprintf(stderr, "model_run: %s\n", err.msg);
+    return 1;
+  }
+  if (info.dtype != FV_NPY_F32 || info.bytes != io_count(io) * sizeof(float)) {
+    fprintf(stderr, "model_run: %s: input \"%s\" needs %zu float32 values\n", path, io->name, io_count(io));
+    return 1;
+  }
+  return 0;
+}
+
+static int save_outputs(const fv_model *m, float *const *outs, const char *dir) {
+  if (mkdir(dir, 0777) && errno != EEXIST) {
+    fprintf(stderr, "model_run: %s: cannot create: %s\n", dir, strerror(errno));
+    return 1;
+  }
+  for (int i = 0; i < m->num_outputs; i++) {
+    const fv_model_io *io = &m->outputs[i];
+    int64_t dims[4] = {io->dims[0], io->dims[1], io->dims[2], io->dims[3]};
+    char path[4096];
+    fv_error err = {0};
+    snprintf(path, sizeof path, "%s/%s.npy", dir, io->name);
+    if (fv_npy_save(path, FV_NPY_F32, dims, 4, outs[i], &err)) {
+      fprintf(stderr, "model_run: %s\n", err.msg);
+      return 1;
+    }
+  }
+  return 0;
+}
+
+int main(int argc, char **argv) {
+  const fv_model *m = &fv_compiled_model;
+  const char *out = NULL, *frames = NULL, *given[MAX_IO] = {0};
+  long repeat = 1;
+  for (int i = 1; i < argc; i++) {
+    if (!strcmp(argv[i], "--help")) {
+      printf("usage: %s --input NAME=FILE.npy ... | --frames 'GLOB'  --out DIR [--repeat N]\n", argv[0]);
+      return 0;
+    } else if (!strcmp(argv[i], "--out") && i + 1 < argc) out = argv[++i];
+    else if (!strcmp(argv[i], "--frames") && i + 1 < argc) frames = argv[++i];
+    else if (!strcmp(argv[i], "--repeat") && i + 1 < argc) repeat = atol(argv[++i]);
+    else if (!strcmp(argv[i], "--input") && i + 1 < argc) {
+      char *eq = strchr(argv[++i], '=');
+      int k = -1;
+      for (int j = 0; eq && j < m->num_inputs; j++)
+        if ((size_t)(eq - argv[i]) == strlen(m->inputs[j].name) && !strncmp(argv[i], m->inputs[j].name, (size_t)(eq - argv[i]))) k = j;
+      if (k < 0) {
+        fprintf(stderr, "model_run: --input %s: no such input of %s\n", argv[i], m->name);
+        return 2;
+      }
+      given[k] = eq + 1;
+    } else {
+      fprintf(stderr, "model_run: unexpected argument '%s'\n", argv[i]);
+      return 2;
+    }
+  }
+  if (!out || repeat < 1) {
+    fprintf(stderr, "usage: %s --input NAME=FILE.npy ... | --frames 'GLOB'  --out DIR [--repeat N]\n", argv[0]);
+    return 2;
+  }
+  float *ins[MAX_IO], *outs[MAX_IO];
+  for (int i = 0; i < m->num_inputs; i++) ins[i] = malloc(io_count(&m->inputs[i]) * sizeof(float) + 1);
+  for (int i = 0; i < m->num_outputs; i++) outs[i] = malloc(io_count(&m->outputs[i]) * sizeof(float) + 1);
+  void *ctx = aligned_alloc(m->align, (m->context_size + m->align - 1) / m->align * m->align);
+  unsigned char *arena = alloc_guarded(m->arena_size, m->align), *state = alloc_guarded(m->state_size, m->align);
+  if (!ctx || !arena || !state || m->init(ctx, arena, state)) {
+    fprintf(stderr, "model_run: cannot set up %s\n", m->name);
+    return 1;
+  }
+  glob_t gl = {0};
+  size_t num_frames = 1;
+  if (frames) {
+    if (glob(frames, GLOB_ONLYDIR, NULL, &gl) || !gl.gl_pathc) {
+      fprintf(stderr, "model_run: %s: no frame directories match\n", frames);
+      return 1;
+    }
+    num_frames = gl.gl_pathc;
+  }
+  double *times = malloc(num_frames * (size_t)repeat * sizeof *times);
+  size_t timed = 0;
+  int rc = 0;
+  for (size_t f = 0; f < num_frames && !rc; f++) {
+    for (int i = 0; i < m->num_inputs && !rc; i++) {
+      char path[4096];
+      if (frames) snprintf(path, sizeof path, "%s/%s.npy", gl.gl_pathv[f], m->inputs[i].name);
+      else if (given[i]) snprintf(path, sizeof path, "%s", given[i]);
+      else {
+        fprintf(stderr, "model_run: input \"%s\" not given\n", m->inputs[i].name);
+        rc = 2;
+        break;
+      }
+      rc = load_input(&m->inputs[i], path, ins[i]);
+    }
+    for (long r = 0; r < repeat && !rc; r++) {
+      double t0 = now_ms();
+      rc = m->run(ctx, (const float *const *)ins, outs);
+      if (times) times[timed++] = now_ms() - t0;
+      if (!canaries_ok(arena, m->arena_size) || !canaries_ok(state, m->state_size)) {
+        fprintf(stderr, "model_run: %s wrote outside its arena or state\n", m->name);
+        rc = 3;
+      }
+    }
+    if (!rc) {
+      char dir[4096];
+      const char *base = frames ? strrchr(gl.gl_pathv[f], '/') : NULL;
+      if (mkdir(out, 0777) && errno != EEXIST) {
+        fprintf(stderr, "model_run: %s: cannot create: %s\n", out, strerror(errno));
+        rc = 1;
+        break;
+      }
+      if (frames) snprintf(dir, sizeof dir, "%s/%s", out, base ? base + 1 : gl.gl_pathv[f]);
+      else snprintf(dir, sizeof dir, "%s", out);
+      rc = save_outputs(m, outs, dir);
+    }
+  }
+  if (!rc && timed) {
+    qsort(times, timed, sizeof *times, cmp_double);
+    printf("%s (%s): %zu frames, median %.3f ms/frame\n", m->name, m->precision, timed, times[timed / 2]);
+  }
+  if (frames) globfree(&gl);
+  return rc;
+}

@@ -1,0 +1,27 @@
+/* fovea compile's code generation: model -> precision -> plan -> C. */
+#ifndef FV_HOST_GENERATE_H
+#define FV_HOST_GENERATE_H
+
+#include <stdint.h>
+
+#include "../codegen/boards.h"
+#include "model.h"
+
+typedef struct fv_generate_opts {
+  const char *model_path;
+  fv_run_precision precision;
+  const char *precision_name;   /* int8, fp16, fp32, mixed */
+  const fv_board *board;        /* NULL: the host */
+  const char *board_cflags;
+  int64_t width, height;
+  const char *out_dir;
+} fv_generate_opts;
+
+typedef struct fv_generate_result {
+  int64_t arena_size, lower_bound, state_size, macs;
+  int layers;
+} fv_generate_result;
+
+fv_status fv_generate(const fv_generate_opts *o, fv_generate_result *r, fv_error *err);
+
+#endif
