@@ -1,5 +1,6 @@
 /* fovea run: a model on .npy tensors or on an EXR frame sequence. */
 #include <errno.h>
+#include <glob.h>
 #include <libgen.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -24,8 +25,10 @@ static const char *run_usage =
     "  --input N=F     bind graph input N to a float32 .npy file; writes DIR/<output>.npy for every output;\n"
     "                  recurrent state inputs not given start at zero\n"
     "  --frames GLOB   run EXR frames in sorted order, carrying recurrent state (reset at each new\n"
-    "                  directory); inputs bound to EXR\n"
-    "                  layers by the model's metadata; writes DIR/<frame name>.exr with the bound outputs\n"
+    "                  directory); inputs bound to EXR layers by the model's metadata. If GLOB matches\n"
+    "                  directories, each is a frame of <input>.npy files (the generated runner's\n"
+    "                  format) and DIR/<frame>/<output>.npy is written; else DIR/<frame name>.exr\n"
+    "                  with the bound outputs\n"
     "  --out DIR       output directory (created if missing)\n";
 
 static int fail(const char *msg) {
@@ -90,7 +93,7 @@ static int run_tensors(fv_host_model *m, const fv_run_precision *prec, int n, ch
     }
   }
   fv_bind bind = {.num_shapes = n, .shape_names = names, .shapes = (const int64_t(*)[4])shapes};
-  if (fv_host_model_prepare_as(m, &bind, prec, &err)) {
+  if (!m->prepared && fv_host_model_prepare_as(m, &bind, prec, &err)) {
     fail(err.msg);
     goto done;
   }
@@ -135,6 +138,7 @@ static int run_tensors(fv_host_model *m, const fv_run_precision *prec, int n, ch
       goto done;
     }
   }
+  fv_host_model_carry_state(m);
   rc = 0;
 done:
   for (int i = 0; i < n; i++) fv_array_free(&arrays[i]);
@@ -170,8 +174,38 @@ static fv_status run_one_frame(void *user, const char *path, size_t index, int n
   return st;
 }
 
+/* Frames as directories of <input>.npy: the format of the generated runner. */
+static int run_npy_frames(fv_host_model *m, const fv_run_precision *prec, const glob_t *gl, const char *out_dir) {
+  if (make_dir(out_dir)) return 1;
+  for (size_t f = 0; f < gl->gl_pathc; f++) {
+    char *specs[MAX_INPUTS], bufs[MAX_INPUTS][4600], dir[4096 + 256], copy[4096];
+    int n = 0;
+    for (int i = 0; i < m->graph.num_inputs && n < MAX_INPUTS; i++) {
+      int t = m->graph.inputs[i];
+      if (fv_host_model_is_state_input(m, t)) continue;
+      snprintf(bufs[n], sizeof bufs[n], "%s=%s/%s.npy", m->graph.tensors[t].name, gl->gl_pathv[f], m->graph.tensors[t].name);
+      specs[n] = bufs[n];
+      n++;
+    }
+    snprintf(copy, sizeof copy, "%s", gl->gl_pathv[f]);
+    snprintf(dir, sizeof dir, "%s/%s", out_dir, basename(copy));
+    if (run_tensors(m, prec, n, specs, dir)) return 1;
+  }
+  return 0;
+}
+
 static int run_frames(fv_host_model *m, const fv_run_precision *prec, const char *precision, const char *pattern,
                       const char *out_dir) {
+  glob_t gl;
+  if (glob(pattern, GLOB_ONLYDIR, NULL, &gl) == 0 && gl.gl_pathc) {
+    struct stat sb;
+    if (stat(gl.gl_pathv[0], &sb) == 0 && S_ISDIR(sb.st_mode)) {
+      int rc = run_npy_frames(m, prec, &gl, out_dir);
+      globfree(&gl);
+      return rc;
+    }
+  }
+  globfree(&gl);
   if (make_dir(out_dir)) return 1;
   frame_run r = {m, prec, out_dir, 0};
   fv_error err = {0};
