@@ -34,17 +34,15 @@ static fv_status calib_frame(void *user, const char *path, size_t index, int new
                              const fv_exr_image *img, fv_error *err) {
   calib_run *r = user;
   fv_status st = FV_OK;
-  if (!r->m->prepared) {
-    fv_bind bind = {.height = img->height, .width = img->width};
-    fv_run_precision fp32 = {.mode = FV_MODE_FP32};
-    st = fv_host_model_prepare_as(r->m, &bind, &fp32, err);
-    if (!st) st = fv_calib_init(r->cal, &r->m->graph, err);
-    if (st) return st;
+  fv_run_precision fp32 = {.mode = FV_MODE_FP32};
+  int first = !r->m->prepared;
+  st = fv_host_model_bind_any(r->m, path, img, &fp32, err);
+  if (!st && first) {
+    st = fv_calib_init(r->cal, &r->m->graph, err);
     r->m->interp.hook = fv_calib_hook;
     r->m->interp.hook_user = r->cal;
   }
-  if (new_sequence) fv_host_model_reset_state(r->m);
-  st = fv_host_model_bind_frame(r->m, path, img, err);
+  if (!st && new_sequence) fv_host_model_reset_state(r->m);  /* state only: the inputs stay */
   for (int i = 0; !st && i < r->m->graph.num_inputs; i++) {
     int t = r->m->graph.inputs[i];
     if (!fv_host_model_is_state_input(r->m, t))

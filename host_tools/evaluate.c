@@ -11,25 +11,28 @@ static fv_status eval_frame(void *user, const char *path, size_t index, int new_
   fv_evaluation *ev = user;
   (void)index;
   fv_status st = FV_OK;
-  if (!ev->ref.prepared) {
-    fv_bind bind = {.height = img->height, .width = img->width};
-    fv_run_precision fp32 = {.mode = FV_MODE_FP32};
-    st = fv_host_model_prepare_as(&ev->ref, &bind, &fp32, err);
-    if (!st) st = fv_host_model_prepare_as(&ev->test, &bind, ev->prec, err);
-    if (!st) st = fv_debug_init(&ev->dbg, &ev->test.graph, err);
-    if (st) return st;
-    ev->ref.interp.hook = fv_debug_keep, ev->ref.interp.hook_user = &ev->dbg;
-    ev->test.interp.hook = fv_debug_compare, ev->test.interp.hook_user = &ev->dbg;
-  }
+  fv_run_precision fp32 = {.mode = FV_MODE_FP32};
   fv_host_model *models[2] = {&ev->ref, &ev->test};
+  const fv_run_precision *precs[2] = {&fp32, ev->prec};
+  int first = !ev->ref.prepared;
   for (int k = 0; k < 2 && !st; k++) {
-    if (new_sequence) fv_host_model_reset_state(models[k]);
-    st = fv_host_model_bind_frame(models[k], path, img, err);
-    if (!st) st = fv_interp_run(&models[k]->interp, err);
+    st = fv_host_model_bind_any(models[k], path, img, precs[k], err);
+    if (!st && first && k == 1) {
+      st = fv_debug_init(&ev->dbg, &ev->test.graph, err);
+      ev->ref.interp.hook = fv_debug_keep, ev->ref.interp.hook_user = &ev->dbg;
+      ev->test.interp.hook = fv_debug_compare, ev->test.interp.hook_user = &ev->dbg;
+    }
   }
+  for (int k = 0; k < 2 && !st; k++) {
+    if (new_sequence) fv_host_model_reset_state(models[k]);  /* state only: the inputs stay */
+    st = fv_interp_run(&models[k]->interp, err);
+  }
+  int any_bound = 0;
+  for (int i = 0; i < ev->ref.num_outputs; i++) any_bound |= ev->ref.outputs[i].num_channels > 0;
   for (int i = 0; !st && i < ev->ref.num_outputs; i++) {
     const fv_binding *b = &ev->ref.outputs[i];
-    if (!b->num_channels) continue;
+    /* the bound outputs (the image), or without bindings every non-state output */
+    if (any_bound ? !b->num_channels : fv_host_model_is_state_output(&ev->ref, b->tensor)) continue;
     size_t n = (size_t)fv_tensor_count(&ev->ref.graph.tensors[b->tensor]);
     float *x = malloc(n * sizeof *x + 1), *r = malloc(n * sizeof *r + 1);
     if (x && r) {

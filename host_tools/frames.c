@@ -1,6 +1,7 @@
 #include <glob.h>
 #include <stdio.h>
 #include <string.h>
+#include <sys/stat.h>
 #include <unistd.h>
 
 #include "frames.h"
@@ -18,8 +19,14 @@ fv_status fv_for_each_frame(const char *pattern, fv_frame_fn fn, void *user, siz
   }
   if (count) *count = gl.gl_pathc;
   fv_status st = FV_OK;
+  struct stat sb;
+  int npy_dirs = stat(gl.gl_pathv[0], &sb) == 0 && S_ISDIR(sb.st_mode);
   for (size_t i = 0; !st && i < gl.gl_pathc; i++) {
     const char *path = gl.gl_pathv[i], *prev = i ? gl.gl_pathv[i - 1] : NULL;
+    if (npy_dirs) {  /* a directory of <input>.npy: one sequence in all */
+      st = fn(user, path, i, i == 0, NULL, err);
+      continue;
+    }
     int new_seq = !prev || dir_length(prev) != dir_length(path) || strncmp(prev, path, dir_length(path));
     fv_exr_image img;
     st = fv_exr_read(path, &img, err);

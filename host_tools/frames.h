@@ -1,5 +1,6 @@
 /* Frame sequences on disk: a glob of EXR files, run in sorted order; a new
- * directory starts a new sequence (recurrent state resets). */
+ * directory starts a new sequence (recurrent state resets).  A glob of
+ * directories instead names frames of <input>.npy files (img is then NULL). */
 #ifndef FV_HOST_FRAMES_H
 #define FV_HOST_FRAMES_H
 

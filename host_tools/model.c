@@ -3,6 +3,7 @@
 #include <string.h>
 
 #include "io/fvq.h"
+#include "io/npy.h"
 #include "model.h"
 
 /* "fovea.bind.<tensor>" = "layer.C1,layer.C2,..." or "@attribute" */
@@ -85,6 +86,12 @@ fv_status fv_host_model_prepare_as(fv_host_model *m, const fv_bind *bind, const 
   return st;
 }
 
+int fv_host_model_is_state_output(const fv_host_model *m, int tensor) {
+  for (int i = 0; i < m->graph.num_states; i++)
+    if (m->graph.states[i].output == tensor) return 1;
+  return 0;
+}
+
 int fv_host_model_is_state_input(const fv_host_model *m, int tensor) {
   for (int i = 0; i < m->graph.num_states; i++)
     if (m->graph.states[i].input == tensor) return 1;
@@ -123,6 +130,49 @@ fv_status fv_host_model_bind_frame(fv_host_model *m, const char *path, const fv_
     }
   }
   return FV_OK;
+}
+
+fv_status fv_host_model_bind_npy_frame(fv_host_model *m, const char *dir, const fv_run_precision *p, fv_error *err) {
+  fv_array arrays[32] = {0};
+  const char *names[32];
+  int64_t shapes[32][4];
+  int n = 0;
+  fv_status st = FV_OK;
+  for (int i = 0; !st && i < m->graph.num_inputs; i++) {
+    int t = m->graph.inputs[i];
+    if (fv_host_model_is_state_input(m, t)) continue;
+    char path[4096];
+    snprintf(path, sizeof path, "%s/%s.npy", dir, m->graph.tensors[t].name);
+    st = fv_npy_read(path, &arrays[n], err);
+    if (!st && arrays[n].rank > 4) st = fv_fail(err, FV_ERR_SHAPE, "%s: rank %d (at most 4)", path, arrays[n].rank);
+    for (int d = 0; !st && d < 4; d++) {
+      int j = d - (4 - arrays[n].rank);
+      shapes[n][d] = j >= 0 ? arrays[n].dims[j] : 1;
+    }
+    names[n++] = m->graph.tensors[t].name;
+  }
+  fv_bind bind = {.num_shapes = n, .shape_names = names, .shapes = (const int64_t(*)[4])shapes};
+  if (!st && !m->prepared) st = fv_host_model_prepare_as(m, &bind, p, err);
+  for (int k = 0; !st && k < n; k++) {
+    int t = fv_graph_find_tensor(&m->graph, names[k]);
+    if ((int64_t)fv_array_count(&arrays[k]) != fv_tensor_count(&m->graph.tensors[t]))
+      st = fv_fail(err, FV_ERR_SHAPE, "%s/%s.npy: %zu values, the model needs %lld", dir, names[k], fv_array_count(&arrays[k]),
+                   (long long)fv_tensor_count(&m->graph.tensors[t]));
+    else fv_interp_write(&m->interp, t, arrays[k].data);
+  }
+  for (int k = 0; k < n; k++) fv_array_free(&arrays[k]);
+  return st;
+}
+
+fv_status fv_host_model_bind_any(fv_host_model *m, const char *path, const fv_exr_image *img, const fv_run_precision *p,
+                                 fv_error *err) {
+  if (!img) return fv_host_model_bind_npy_frame(m, path, p, err);
+  if (!m->prepared) {
+    fv_bind bind = {.height = img->height, .width = img->width};
+    fv_status st = fv_host_model_prepare_as(m, &bind, p, err);
+    if (st) return st;
+  }
+  return fv_host_model_bind_frame(m, path, img, err);
 }
 
 fv_status fv_host_model_write_frame(fv_host_model *m, const char *path, fv_error *err) {

@@ -42,9 +42,16 @@ fv_status fv_host_model_prepare_as(fv_host_model *m, const fv_bind *bind, const 
 void fv_host_model_carry_state(fv_host_model *m);
 void fv_host_model_reset_state(fv_host_model *m);
 int fv_host_model_is_state_input(const fv_host_model *m, int tensor);
+int fv_host_model_is_state_output(const fv_host_model *m, int tensor);
 /* Fills bound inputs from an EXR frame; every bound layer must be present at
  * the model's size. */
 fv_status fv_host_model_bind_frame(fv_host_model *m, const char *path, const fv_exr_image *img, fv_error *err);
+/* Fills the non-state inputs from DIR/<input>.npy; prepares the model for
+ * their shapes with precision p first if it is not prepared yet. */
+fv_status fv_host_model_bind_npy_frame(fv_host_model *m, const char *dir, const fv_run_precision *p, fv_error *err);
+/* Either kind of frame (img NULL: an .npy directory), preparing on the first. */
+fv_status fv_host_model_bind_any(fv_host_model *m, const char *path, const fv_exr_image *img, const fv_run_precision *p,
+                                 fv_error *err);
 /* Writes bound outputs as the channels of one EXR file. */
 fv_status fv_host_model_write_frame(fv_host_model *m, const char *path, fv_error *err);
 void fv_host_model_free(fv_host_model *m);
