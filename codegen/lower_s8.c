@@ -152,7 +152,7 @@ int fv_requant_from_double(double multiplier, fv_requant *q) {
   int64_t m = llround(f * 2147483648.0);
   int n = 31 - e;
   if (m == ((int64_t)1 << 31)) m >>= 1, n--;
-  while (n > 62) m = (m + 1) >> 1, n--;  /* tiny multipliers keep fewer bits */
+  if (n > 62) m = llround(ldexp(multiplier, 62)), n = 62;  /* tiny multipliers keep fewer bits, rounded once */
   if (n < 1) return -1;
   q->m = (int32_t)m;
   q->n = n;
