@@ -30,10 +30,10 @@ MODELS_DIR = os.path.join(ROOT, "models")
 
 # Name -> (family, constructor kwargs).  docs/zoo.md lists the same table.
 ZOO = {
-    "rdae8": ("rdae", dict(base=8, levels=4, recurrent=True)),
-    "rdae16": ("rdae", dict(base=16, levels=4, recurrent=True)),
-    "rdae32": ("rdae", dict(base=32, levels=4, recurrent=True)),
-    "unet16": ("unet", dict(base=16, levels=4, recurrent=False)),
+    "rdae8": ("rdae", dict(base=8, levels=4, recurrent=True, residual=True)),
+    "rdae16": ("rdae", dict(base=16, levels=4, recurrent=True, residual=True)),
+    "rdae32": ("rdae", dict(base=32, levels=4, recurrent=True, residual=True)),
+    "unet16": ("unet", dict(base=16, levels=4, recurrent=False, residual=True)),
     "deepfocus": ("deepfocus", dict(width=32, depth=8)),
 }
 
@@ -77,15 +77,37 @@ class RecurrentBlock(nn.Module):
 
 def denoise_features(color, albedo, normal, depth, roughness):
     """In-graph input transform shared by the denoisers.  Returns the network
-    input (11 channels) and the modulation term albedo + eps."""
+    input (11 channels), the modulation term albedo + eps and the linear
+    demodulated irradiance."""
     mod = albedo + ALBEDO_EPS
-    irr = torch.log(torch.relu(color) / mod + 1.0)        # demodulate, log1p (HDR)
-    dn = recip(depth + 1.0)                              # depth -> (0, 1]
-    return torch.cat([irr, albedo, normal, dn, roughness], dim=1), mod
+    irr_lin = torch.relu(color) / mod                     # demodulate
+    irr = torch.log(irr_lin + 1.0)                        # log1p (HDR)
+    dn = recip(depth + 1.0)                               # depth -> (0, 1]
+    return torch.cat([irr, albedo, normal, dn, roughness], dim=1), mod, irr_lin
+
+
+BOX_PASSES = 3      # three 3x3 box filters = a 7x7 pyramid-shaped filter
+
+
+def box_base(irr_lin, depth, box3, box1):
+    """log1p of the box-filtered irradiance, normalised at the frame border:
+    B(irr) / B(1) with B three passes of a fixed 3x3 box Conv (zero padded).
+    The constant image is made in-graph as depth*0+1, so it is a Mul and an Add."""
+    b, one = irr_lin, depth * 0.0 + 1.0
+    for _ in range(BOX_PASSES):
+        b = F.conv2d(b, box3, padding=1)
+        one = F.conv2d(one, box1, padding=1)
+    return torch.log(b / one + 1.0)
 
 
 class DenoiseUNet(nn.Module):
     """RDAE (recurrent=True) or plain U-Net (recurrent=False).
+
+    residual=True (every zoo denoiser): the network also sees, and its output
+    is added to, log1p of a box-filtered irradiance (box_base).  With the few
+    hundred CPU training steps the zoo can afford, this base is what makes the
+    models usable: rdae8 without it reached 12.8 dB on the fixtures after 350
+    steps (colour and level still wrong), and with it 30.3 dB after 80 steps.
 
     levels poolings (2x2 max) -> frame size must be a multiple of 2^levels.
     Encoder level i (resolution 1/2^i, i < levels) and the bottleneck
@@ -95,13 +117,19 @@ class DenoiseUNet(nn.Module):
 
     IN_CH = 11
 
-    def __init__(self, base=16, levels=4, recurrent=True):
+    def __init__(self, base=16, levels=4, recurrent=True, residual=False):
         super().__init__()
-        self.base, self.levels, self.recurrent = base, levels, recurrent
+        self.base, self.levels, self.recurrent, self.residual = base, levels, recurrent, residual
         ch = level_channels(base, levels)
         self.channels = ch
+        if residual:
+            box3 = torch.zeros(3, 3, 3, 3)
+            for c in range(3):
+                box3[c, c] = 1.0 / 9.0
+            self.register_buffer("box3", box3)
+            self.register_buffer("box1", torch.full((1, 1, 3, 3), 1.0 / 9.0))
         self.enc = nn.ModuleList()
-        cin = self.IN_CH
+        cin = self.IN_CH + (3 if residual else 0)
         for i in range(levels + 1):
             self.enc.append(RecurrentBlock(cin, ch[i], recurrent))
             cin = ch[i]
@@ -122,7 +150,10 @@ class DenoiseUNet(nn.Module):
                 for i in range(self.num_states)]
 
     def forward(self, color, albedo, normal, depth, roughness, *states):
-        x, mod = denoise_features(color, albedo, normal, depth, roughness)
+        x, mod, irr_lin = denoise_features(color, albedo, normal, depth, roughness)
+        if self.residual:
+            base = box_base(irr_lin, depth, self.box3, self.box1)
+            x = torch.cat([x, base], dim=1)
         skips, new_states = [], []
         for i, blk in enumerate(self.enc):
             h = blk(x, states[i] if self.recurrent else None)
@@ -140,6 +171,8 @@ class DenoiseUNet(nn.Module):
             x = F.leaky_relu(c1(x), SLOPE)
             x = F.leaky_relu(c2(x), SLOPE)
         y = self.out(x)
+        if self.residual:
+            y = y + base
         out = torch.relu((torch.exp(y) - 1.0) * mod)          # inverse log1p, remodulate, clamp
         return (out, *new_states)
 
