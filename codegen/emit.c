@@ -196,7 +196,7 @@ static void emit_constants(emitter *e, int ni, char *emitted) {
     float *v = malloc((size_t)(count ? count : 1) * sizeof *v);
     if (!v) continue;
     memcpy(v, g->tensors[t].data, (size_t)count * sizeof *v);
-    if (n->precision == FV_STORE_F16 && !(n->op == FV_OP_CONV && k == 2)) fv_round_f16_ref(v, (size_t)count);
+    if (n->precision == FV_STORE_F16) fv_round_f16_ref(v, (size_t)count);  /* fp16 constants, bias included */
     emit_array(e, name, A_F32, v, count);
     free(v);
   }
@@ -596,6 +596,9 @@ fv_status fv_emit(const fv_graph *g, const fv_mem_plan *plan, const fv_emit_opts
     for (int b = 0; b < plan->num_bufs; b++) {
       const fv_mem_buf *bf = &plan->bufs[b];
       if (bf->region != FV_REGION_ARENA || bf->last != s || bf->state_copy || fv_graph_is_output(g, bf->tensor)) continue;
+      int taken_over = 0;  /* an in-place output now lives in these bytes */
+      for (int o2 = 0; o2 < plan->num_bufs; o2++) taken_over |= plan->bufs[o2].inplace_of == b;
+      if (taken_over) continue;
       if (!any) fprintf(c, "  case %d:\n", s), any = 1;
       fprintf(c, "    memset(arena + %lld, 0xa5, %lld);\n", (long long)bf->offset, (long long)bf->bytes);
     }

@@ -193,9 +193,12 @@ static fv_status infer_pool(fv_graph *g, fv_node *n, fv_error *err) {
   if (at->dilation[0] != 1 || at->dilation[1] != 1) return NODE_FAIL(FV_ERR_UNSUPPORTED, "dilated pooling");
   int64_t d[4] = {x->dims[0], x->dims[1], 0, 0};
   for (int i = 0; i < 2; i++) {
-    int64_t in = x->dims[2 + i], span = in + at->pads[i] + at->pads[2 + i] - at->kernel[i];
-    if (span < 0) return NODE_FAIL(FV_ERR_SHAPE, "window larger than the padded input");
-    int64_t out = (at->ceil_mode ? (span + at->stride[i] - 1) / at->stride[i] : span / at->stride[i]) + 1;
+    int64_t in = x->dims[2 + i], span = in + at->pads[i] + at->pads[2 + i] - at->kernel[i], st = at->stride[i];
+    /* floor or ceil of span / stride, span may be negative with ceil_mode (ONNX, PyTorch) */
+    int64_t q = span >= 0 ? span / st : -((-span + st - 1) / st);
+    if (at->ceil_mode && q * st < span) q++;
+    int64_t out = q + 1;
+    if (out < 1) return NODE_FAIL(FV_ERR_SHAPE, "window larger than the padded input");
     /* the last window must start inside the input or its leading padding */
     if (at->ceil_mode && (out - 1) * at->stride[i] >= in + at->pads[i]) out--;
     d[2 + i] = out;

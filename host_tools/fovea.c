@@ -13,6 +13,7 @@ static const struct {
   {"run", fv_cmd_run, "run a model on .npy tensors or an EXR frame sequence (fp32, fp16, int8, mixed)"},
   {"calibrate", fv_cmd_calibrate, "int8 ranges (and a mixed int8/fp16 choice) from calibration frames"},
   {"debug", fv_cmd_debug, "per-layer error of int8 and fp16 against the float reference"},
+  {"compile", fv_cmd_compile, "static C for a board (or --plan: the schedule, arena map and tile plan)"},
   {"baseline", fv_cmd_baseline, "classical denoisers and defocus on an EXR sequence"},
   {"compare", fv_cmd_compare, "RMSE, PSNR, SSIM and temporal error of EXR frames against a reference"},
 };

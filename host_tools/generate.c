@@ -48,3 +48,66 @@ fv_status fv_generate(const fv_generate_opts *o, fv_generate_result *r, fv_error
   fv_host_model_free(&m);
   return st;
 }
+
+static const char *generate_usage =
+    "usage: fovea compile MODEL.onnx --precision int8|fp16|fp32|mixed [--qparams Q.fvq] [--board BOARD]\n"
+    "                     [--size WxH] -o DIR\n"
+    "  Writes DIR/: model.c and model.h (the fv_model of include/fovea/model.h), weights.c (aligned\n"
+    "  const arrays), the runtime kernels the model calls (DIR/fovea/), model_run.c (a runner with\n"
+    "  the I/O of fovea run) and a Makefile honouring CROSS_COMPILE: `make -C DIR`.\n"
+    "  --precision P  as fovea run; int8 and mixed need --qparams from fovea calibrate\n"
+    "  --board B      board profile boards/B.mk (default host): compiler flags in the Makefile\n"
+    "  --size WxH     frame size the code is generated for (default 1280x720)\n";
+
+int fv_compile_generate(int argc, char **argv) {
+  fv_generate_opts o = {.precision_name = "int8", .width = 1280, .height = 720};
+  const char *board_name = "host", *qparams = NULL;
+  for (int i = 1; i < argc; i++) {
+    const char *a = argv[i];
+    int v = i + 1 < argc;
+    if (!strcmp(a, "--help") || !strcmp(a, "-h")) {
+      fputs(generate_usage, stdout);
+      return 0;
+    } else if (!strcmp(a, "--precision") && v) o.precision_name = argv[++i];
+    else if (!strcmp(a, "--qparams") && v) qparams = argv[++i];
+    else if (!strcmp(a, "--board") && v) board_name = argv[++i];
+    else if (!strcmp(a, "-o") && v) o.out_dir = argv[++i];
+    else if (!strcmp(a, "--size") && v) {
+      if (fv_parse_size(argv[++i], &o.width, &o.height)) {
+        fprintf(stderr, "fovea compile: --size %s: expected WxH, e.g. 1280x720\n", argv[i]);
+        return 2;
+      }
+    } else if (a[0] != '-' && !o.model_path) o.model_path = a;
+    else {
+      fprintf(stderr, "fovea compile: unexpected argument '%s'\n%s", a, generate_usage);
+      return 2;
+    }
+  }
+  if (!o.model_path || !o.out_dir) {
+    fputs(generate_usage, stderr);
+    return 2;
+  }
+  if (fv_parse_precision(o.precision_name, &o.precision) || o.precision.acc != FV_PRECISION_FP32) {
+    fprintf(stderr, "fovea compile: --precision %s (int8, fp16, fp32, mixed)\n", o.precision_name);
+    return 2;
+  }
+  o.precision.qparams = qparams;
+  fv_error err = {0};
+  fv_board board;
+  if (fv_board_load(board_name, &board, &err)) {
+    fprintf(stderr, "fovea compile: %s\n", err.msg);
+    return 1;
+  }
+  o.board = &board;
+  o.board_cflags = board.cflags;
+  fv_generate_result r;
+  if (fv_generate(&o, &r, &err)) {
+    fprintf(stderr, "fovea compile: %s\n", err.msg);
+    return 1;
+  }
+  printf("%s: %s %s for %s at %lldx%lld: %d layers, %.3f GMAC/frame, arena %lld bytes (lower bound %lld, %.3fx), "
+         "state %lld bytes\n", o.out_dir, o.model_path, o.precision_name, board.name, (long long)o.width, (long long)o.height,
+         r.layers, (double)r.macs * 1e-9, (long long)r.arena_size, (long long)r.lower_bound,
+         r.lower_bound ? (double)r.arena_size / (double)r.lower_bound : 1.0, (long long)r.state_size);
+  return 0;
+}

@@ -5,6 +5,7 @@
 #include <stdint.h>
 
 #include "../codegen/boards.h"
+#include "commands.h"
 #include "model.h"
 
 typedef struct fv_generate_opts {
@@ -23,5 +24,8 @@ typedef struct fv_generate_result {
 } fv_generate_result;
 
 fv_status fv_generate(const fv_generate_opts *o, fv_generate_result *r, fv_error *err);
+
+/* fovea compile without --plan: argument parsing and the summary line. */
+int fv_compile_generate(int argc, char **argv);
 
 #endif

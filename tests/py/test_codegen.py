@@ -1,0 +1,231 @@
+"""The code generator's gate: generated int8 code equals the integer reference
+(`fovea run --precision int8`) bit for bit, on every zoo model and on random
+models (channel counts off the SIMD widths, odd sizes), natively and under qemu
+(cortex-a76 with dotprod, cortex-a53 without, armv7), across recurrent frames;
+fp32 and fp16 generated code against their references (tolerance stated per
+test); the arena poisoned between layers changes nothing."""
+import glob
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+
+import numpy as np
+import torch
+import torch.nn as nn
+import torch.nn.functional as F
+
+import fvtest
+from fvtest import FOVEA, ROOT, test
+
+torch.set_num_threads(1)
+SANITIZE = "--sanitize" in sys.argv
+DENOISE = os.path.join(ROOT, "tests", "data", "denoise", "seq_09001")
+FOCUS = os.path.join(ROOT, "tests", "data", "focus")
+QEMU = {
+    "a76": ("aarch64-linux-gnu-", "qemu-aarch64 -cpu cortex-a76 -L /usr/aarch64-linux-gnu"),
+    "a53": ("aarch64-linux-gnu-", "qemu-aarch64 -cpu cortex-a53 -L /usr/aarch64-linux-gnu"),
+    "armv7": ("arm-linux-gnueabihf-", "qemu-arm -cpu cortex-a15 -L /usr/arm-linux-gnueabihf"),
+}
+
+
+def sh(cmd, **kw):
+    r = subprocess.run(cmd, capture_output=True, text=True, errors="replace", **kw)
+    assert r.returncode == 0, f"{cmd if isinstance(cmd, str) else ' '.join(cmd)}: {r.stderr.strip()[-2000:]}"
+    return r.stdout
+
+
+def read_exr(path):
+    import OpenImageIO as oiio
+    inp = oiio.ImageInput.open(path)
+    spec = inp.spec()
+    data = inp.read_image(format="float")
+    attrs = {a.name: a.value for a in spec.extra_attribs}
+    inp.close()
+    return {n: data[:, :, i] for i, n in enumerate(spec.channelnames)}, attrs
+
+
+def zoo_frames(name, tmp, h=48, w=64, count=3):
+    """Frames as directories of <input>.npy, cropped from the fixtures."""
+    out = []
+    if name.startswith("deepfocus"):
+        files = sorted(glob.glob(os.path.join(FOCUS, "*.exr")))[:count]
+    else:
+        files = sorted(glob.glob(os.path.join(DENOISE, "*.exr")))[:count]
+    for i, f in enumerate(files):
+        ch, attrs = read_exr(f)
+        crop = lambda names: np.stack([ch[n][16:16 + h, 24:24 + w] for n in names])[None].astype(np.float32)
+        d = os.path.join(tmp, f"frame{i:02d}")
+        os.makedirs(d)
+        if name.startswith("deepfocus"):
+            np.save(os.path.join(d, "color.npy"), crop(["color.R", "color.G", "color.B"]))
+            np.save(os.path.join(d, "depth.npy"), crop(["depth.Z"]))
+            np.save(os.path.join(d, "focus.npy"), np.full((1, 1, 1, 1), attrs["fovea.focus_distance"], np.float32))
+            np.save(os.path.join(d, "aperture.npy"), np.full((1, 1, 1, 1), attrs["fovea.aperture_radius"], np.float32))
+        else:
+            for inp, names in [("color", ["color.R", "color.G", "color.B"]), ("albedo", ["albedo.R", "albedo.G", "albedo.B"]),
+                               ("normal", ["normal.X", "normal.Y", "normal.Z"]), ("depth", ["depth.Z"]), ("roughness", ["roughness.Y"])]:
+                np.save(os.path.join(d, inp + ".npy"), crop(names))
+        out.append(d)
+    return out
+
+
+def compile_model(model, precision, qparams, tmp, h, w, board="host"):
+    d = os.path.join(tmp, f"gen_{precision}_{board}")
+    args = [FOVEA, "compile", model, "--precision", precision, "--board", board, "--size", f"{w}x{h}", "-o", d]
+    if qparams:
+        args += ["--qparams", qparams]
+    sh(args)
+    return d
+
+
+def build(d, board="host", target="model_run"):
+    if board == "host":
+        sh(["make", "-s", "-C", d, target])
+        return ""
+    cross, qemu = QEMU[board]
+    sh(["make", "-s", "-C", d, f"CROSS_COMPILE={cross}", target])
+    return qemu
+
+
+def run_generated(d, frames_glob, out, qemu="", binary="model_run"):
+    cmd = (qemu.split() if qemu else []) + [os.path.join(d, binary), "--frames", frames_glob, "--out", out]
+    return sh(cmd)
+
+
+def assert_same_outputs(a, b, what, tol_ulp=0):
+    """Every output the generated runner wrote under a equals the reference's
+    under b (recurrent state stays inside the generated model: it shows in the
+    later frames' outputs)."""
+    files = sorted(glob.glob(os.path.join(a, "*", "*.npy")))
+    assert files, f"no outputs under {a}"
+    for f in files:
+        rel = os.path.relpath(f, a)
+        x, y = np.load(f), np.load(os.path.join(b, rel))
+        assert x.shape == y.shape, f"{what} {rel}: shape {x.shape} vs {y.shape}"
+        if tol_ulp == 0:
+            bad = np.flatnonzero(x.view(np.uint32) != y.view(np.uint32))
+            assert bad.size == 0, f"{what} {rel}: {bad.size} of {x.size} values differ, first at {bad[0]}: {x.flat[bad[0]]} vs {y.flat[bad[0]]}"
+        else:
+            ulp = np.abs(x.view(np.int32).astype(np.int64) - y.view(np.int32).astype(np.int64)).max()
+            assert ulp <= tol_ulp, f"{what} {rel}: {ulp} ULP > {tol_ulp}"
+
+
+def zoo_models():
+    return sorted(os.path.basename(p)[:-5] for p in glob.glob(os.path.join(ROOT, "models", "*.onnx")))
+
+
+def check_int8(model, frames_dir, tmp, h, w, boards):
+    q = os.path.join(tmp, "q.fvq")
+    sh([FOVEA, "calibrate", model, "--frames", os.path.join(frames_dir, "*"), "-o", q])
+    ref = os.path.join(tmp, "ref")
+    sh([FOVEA, "run", model, "--precision", "int8", "--qparams", q, "--frames", os.path.join(frames_dir, "*"), "--out", ref])
+    for board in boards:
+        d = compile_model(model, "int8", q, tmp, h, w, board if board != "host" else "host")
+        qemu = build(d, board)
+        out = os.path.join(tmp, f"out_{board}")
+        run_generated(d, os.path.join(frames_dir, "*"), out, qemu)
+        assert_same_outputs(out, ref, f"{os.path.basename(model)} int8 on {board}")
+    return q, ref
+
+
+@test
+def zoo_int8_bit_exact_on_host_and_under_qemu():
+    for name in zoo_models():
+        with tempfile.TemporaryDirectory() as tmp:
+            fdir = os.path.join(tmp, "frames")
+            zoo_frames(name, fdir)
+            boards = ["host"] if SANITIZE else ["host", "a76", "a53", "armv7"]
+            check_int8(os.path.join(ROOT, "models", name + ".onnx"), fdir, tmp, 48, 64, boards)
+
+
+@test
+def zoo_fp32_and_fp16_generated_match_their_references():
+    """The generated float code calls the reference kernels in the reference's
+    order, so the stated tolerance is 0 ULP."""
+    for name in ["rdae8", "deepfocus"]:
+        model = os.path.join(ROOT, "models", name + ".onnx")
+        with tempfile.TemporaryDirectory() as tmp:
+            fdir = os.path.join(tmp, "frames")
+            zoo_frames(name, fdir)
+            for prec in ["fp32", "fp16"]:
+                ref = os.path.join(tmp, "ref_" + prec)
+                sh([FOVEA, "run", model, "--precision", prec, "--frames", os.path.join(fdir, "*"), "--out", ref])
+                d = compile_model(model, prec, None, tmp, 48, 64)
+                build(d)
+                out = os.path.join(tmp, "out_" + prec)
+                run_generated(d, os.path.join(fdir, "*"), out)
+                assert_same_outputs(out, ref, f"{name} {prec}", tol_ulp=0)
+
+
+@test
+def poisoned_arena_changes_nothing_and_unused_kernels_are_left_out():
+    model = os.path.join(ROOT, "models", "rdae8.onnx")
+    with tempfile.TemporaryDirectory() as tmp:
+        fdir = os.path.join(tmp, "frames")
+        zoo_frames("rdae8", fdir)
+        q, ref = check_int8(model, fdir, tmp, 48, 64, ["host"])
+        d = os.path.join(tmp, "gen_int8_host")
+        build(d, target="model_run_poison")
+        out = os.path.join(tmp, "poisoned")
+        run_generated(d, os.path.join(fdir, "*"), out, binary="model_run_poison")
+        assert_same_outputs(out, ref, "rdae8 int8 with a poisoned arena")
+        kernels = os.listdir(os.path.join(d, "fovea", "kernels"))
+        assert "conv2d_f32_ref.c" not in kernels and "conv2d_s8_ref.c" in kernels, kernels
+    with tempfile.TemporaryDirectory() as tmp:  # DeepFocus has no pooling: no pooling code
+        d = compile_model(os.path.join(ROOT, "models", "deepfocus.onnx"), "fp32", None, tmp, 48, 64)
+        kernels = os.listdir(os.path.join(d, "fovea", "kernels"))
+        assert not [k for k in kernels if "pool" in k], kernels
+
+
+def random_model(seed):
+    rng = np.random.default_rng(seed)
+    torch.manual_seed(seed)
+    c = int(rng.integers(1, 7))
+    cin = c
+    layers = []
+    for _ in range(int(rng.integers(3, 6))):
+        kind = rng.choice(["conv", "conv", "leaky", "pool", "up", "cat"])
+        if kind in ("conv", "leaky"):
+            co, k = int(rng.choice([1, 3, 5, 7, 9, 13, 17, 21])), int(rng.choice([1, 3, 5]))
+            seq = [nn.Conv2d(c, co, k, padding=k // 2, stride=int(rng.choice([1, 1, 2])))]
+            seq.append(nn.LeakyReLU(0.1) if kind == "leaky" else rng.choice([nn.ReLU(), nn.ELU(), nn.Identity()]))
+            layers.append(nn.Sequential(*seq))
+            c = co
+        elif kind == "pool":
+            layers.append(nn.MaxPool2d(2, ceil_mode=True))
+        elif kind == "up":
+            layers.append(nn.Upsample(scale_factor=2, mode="nearest"))
+        else:
+            class Cat(nn.Module):
+                def __init__(self, ch):
+                    super().__init__()
+                    self.conv = nn.Conv2d(ch, ch, 3, padding=1)
+
+                def forward(self, x):
+                    return torch.cat([x, F.leaky_relu(self.conv(x), 0.1) + x], 1)
+            layers.append(Cat(c))
+            c *= 2
+    return nn.Sequential(*layers).eval(), cin
+
+
+@test
+def random_models_int8_bit_exact():
+    for seed in range(4 if SANITIZE else 8):
+        model, cin = random_model(seed)
+        h, w = [(13, 17), (16, 16), (9, 31), (21, 8), (1, 7), (32, 24), (17, 1), (11, 11)][seed]
+        with tempfile.TemporaryDirectory() as tmp:
+            path = os.path.join(tmp, "m.onnx")
+            torch.onnx.export(model, torch.rand(1, cin, h, w), path, input_names=["x"], output_names=["y"], opset_version=13)
+            fdir = os.path.join(tmp, "frames")
+            rng = np.random.default_rng(seed)
+            for f in range(2):
+                os.makedirs(os.path.join(fdir, f"f{f}"))
+                np.save(os.path.join(fdir, f"f{f}", "x.npy"), (rng.standard_normal((1, cin, h, w)) * 2).astype(np.float32))
+            boards = ["host"] if SANITIZE else (["host", "a53"] if seed < 3 else ["host"])
+            check_int8(path, fdir, tmp, h, w, boards)
+
+
+if __name__ == "__main__":
+    fvtest.main()
