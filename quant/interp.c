@@ -171,6 +171,7 @@ static void run_node_f32(const fv_interp *in, const fv_node *n, const float *con
     conv_params(g, n, &p);
     const float *bias = n->num_inputs > 2 && n->inputs[2] >= 0 ? ins[2] : NULL;
     if (in->precision == FV_PRECISION_FP32_ACC64) fv_conv2d_f32_acc64_ref(&p, x, ins[1], bias, y);
+    else if (in->precision == FV_PRECISION_F16_ACC16 && n->precision == FV_STORE_F16) fv_conv2d_f16acc_ref(&p, x, ins[1], bias, y);
     else fv_conv2d_f32_ref(&p, x, ins[1], bias, y);
     break;
   }

@@ -60,6 +60,11 @@ void fv_conv2d_f32_ref(const fv_conv2d_params *p, const float *x, const float *w
 void fv_conv2d_f32_acc64_ref(const fv_conv2d_params *p, const float *x, const float *w,
                              const float *bias, float *y);
 
+/* fp16 with a binary16 accumulator: the sum is rounded to binary16 after every
+ * multiply-add (ARMv8.2 FMLA on half-precision vectors). x, w, bias hold
+ * binary16 values. */
+void fv_conv2d_f16acc_ref(const fv_conv2d_params *p, const float *x, const float *w, const float *bias, float *y);
+
 typedef enum fv_pool_kind { FV_POOL_MAX, FV_POOL_AVG } fv_pool_kind;
 
 typedef struct fv_pool2d_params {
