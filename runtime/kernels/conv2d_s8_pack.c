@@ -1,0 +1,525 @@
+/* Portable part of the optimized convolutions (conv2d_s8.h): layouts, weight
+ * packing for every variant (the code generator packs on the host for the
+ * target), the input-row ring, the scalar REF variants and the dispatchers.
+ * No SIMD here: the same blob comes out on every build. */
+#include <limits.h>
+#include <string.h>
+
+#include "conv2d_s8.h"
+#include "fovea/fixedpoint.h"
+#include "fovea/fp16.h"
+
+const char *fv_conv_isa_name(fv_conv_isa isa) {
+  static const char *const names[FV_CONV_ISA_COUNT] = {"ref", "avx2", "avx512vnni", "neon", "neondot", "avx512f",
+                                                       "neonfp16"};
+  return (unsigned)isa < FV_CONV_ISA_COUNT ? names[isa] : "?";
+}
+
+/* --- layouts ------------------------------------------------------------------ */
+
+int fv_conv_layout_init(fv_conv_layout *L, fv_conv_isa isa, fv_conv_dtype dt, const fv_conv2d_params *g) {
+  memset(L, 0, sizeof *L);
+  L->isa = isa, L->dt = dt;
+  int kg, elem, welem, nr, pad_oc;
+  switch (dt) {
+  case FV_DT_S8:
+    switch (isa) {
+    case FV_ISA_REF: kg = 1, elem = 1, welem = 1, nr = 1, pad_oc = 0; break;
+    case FV_ISA_AVX512VNNI: kg = 4, elem = 1, welem = 1, nr = 8, pad_oc = 0; break;
+    case FV_ISA_AVX2: kg = 2, elem = 2, welem = 2, nr = 4, pad_oc = 0; break;
+    case FV_ISA_NEON: kg = 1, elem = 2, welem = 2, nr = 8, pad_oc = 1; break;
+    case FV_ISA_NEONDOT: kg = 4, elem = 1, welem = 1, nr = 8, pad_oc = 1; break;
+    default: return -1;
+    }
+    break;
+  case FV_DT_F32:
+    switch (isa) {
+    case FV_ISA_REF: kg = 1, elem = 4, welem = 4, nr = 1, pad_oc = 0; break;
+    case FV_ISA_AVX512F: kg = 1, elem = 4, welem = 4, nr = 8, pad_oc = 0; break;
+    case FV_ISA_NEON: kg = 1, elem = 4, welem = 4, nr = 8, pad_oc = 1; break;
+    default: return -1;
+    }
+    break;
+  case FV_DT_F16:
+    switch (isa) {
+    case FV_ISA_REF: kg = 1, elem = 4, welem = 2, nr = 1, pad_oc = 0; break;
+    case FV_ISA_NEONFP16: kg = 1, elem = 4, welem = 4, nr = 8, pad_oc = 1; break;  /* weights widened */
+    default: return -1;
+    }
+    break;
+  default: return -1;
+  }
+  if (g->in_c < 1 || g->out_c < 1 || g->k_h < 1 || g->k_w < 1 || g->stride_h < 1 || g->stride_w < 1 ||
+      g->dil_h < 1 || g->dil_w < 1 || g->in_h < 1 || g->in_w < 1 || g->out_h < 1 || g->out_w < 1 ||
+      g->pad_top < 0 || g->pad_left < 0)
+    return -1;
+  L->kg = kg, L->elem = elem, L->welem = welem, L->nr = nr, L->pad_oc = pad_oc;
+  L->groups = (g->in_c + kg - 1) / kg;
+  L->ksteps = L->groups * g->k_h * g->k_w;
+  L->blocks = (g->out_c + nr - 1) / nr;
+  L->out_c_pad = pad_oc ? L->blocks * nr : g->out_c;
+  L->out_w_pad = (g->out_w + 15) / 16 * 16;
+  L->phases = g->stride_w;
+  L->wq = (int)fv_conv_align_up((size_t)L->out_w_pad + (size_t)((g->k_w - 1) * g->dil_w / g->stride_w), 32);
+  L->slots = (g->k_h - 1) * g->dil_h + 1;
+  L->plane_bytes = (size_t)L->wq * kg * elem;
+  L->slot_bytes = L->plane_bytes * L->groups * L->phases;
+  L->chan_off = sizeof(fv_conv_header);
+  L->w_off = fv_conv_align_up(L->chan_off + sizeof(fv_conv_chan) * L->out_c_pad, FV_CONV_ALIGN);
+  size_t w_bytes = (size_t)L->ksteps * kg * welem * (pad_oc ? (size_t)L->out_c_pad : (size_t)g->out_c);
+  if (isa == FV_ISA_REF) w_bytes = (size_t)g->out_c * g->in_c * g->k_h * g->k_w * welem;
+  /* slack: vector loads of a partial last block may read past its end */
+  L->packed_bytes = fv_conv_align_up(L->w_off + w_bytes + 64, FV_CONV_ALIGN);
+  if (isa == FV_ISA_REF) {
+    L->scratch_bytes = FV_CONV_ALIGN;
+  } else {
+    L->offs_off = fv_conv_align_up(sizeof(int32_t) * (size_t)L->slots, FV_CONV_ALIGN);
+    L->pad_off = L->offs_off + fv_conv_align_up(sizeof(int32_t) * (size_t)L->ksteps, FV_CONV_ALIGN);
+    L->ring_off = L->pad_off + L->slot_bytes;
+    L->scratch_bytes = L->ring_off + L->slot_bytes * L->slots + FV_CONV_ALIGN;
+  }
+  return 0;
+}
+
+static void header_init(fv_conv_header *h, const fv_conv_layout *L, const fv_conv2d_params *g) {
+  memset(h, 0, sizeof *h);
+  h->magic = FV_CONV_MAGIC;
+  h->isa = L->isa, h->dtype = L->dt, h->in_c = g->in_c, h->out_c = g->out_c, h->k_h = g->k_h, h->k_w = g->k_w;
+  h->ksteps = L->ksteps, h->nr = L->nr, h->pad_oc = L->pad_oc, h->act = g->act.op;
+}
+
+int fv_conv_packed_matches(const void *packed, fv_conv_isa isa, fv_conv_dtype dt, const fv_conv2d_params *g) {
+  const fv_conv_header *h = packed;
+  return h && h->magic == FV_CONV_MAGIC && h->isa == (int32_t)isa && h->dtype == (int32_t)dt &&
+         h->in_c == g->in_c && h->out_c == g->out_c && h->k_h == g->k_h && h->k_w == g->k_w;
+}
+
+/* --- int8 ----------------------------------------------------------------------- */
+
+int fv_conv2d_s8_check(const fv_conv2d_s8_params *p) {
+  const fv_conv2d_params *g = &p->geom;
+  if ((int64_t)g->in_c * g->k_h * g->k_w > 32768 || !p->bias || !p->rq_pos || !p->rq_neg) return -1;
+  if (p->in_zp < -128 || p->in_zp > 127 || p->out_zp < -128 || p->out_zp > 127) return -1;
+  if (p->out_min < -128 || p->out_max > 127 || p->out_min > p->out_max) return -1;
+  for (int o = 0; o < g->out_c; o++) {
+    if (p->bias[o] < -(1 << 30) || p->bias[o] > (1 << 30)) return -1;
+    const fv_requant q[2] = {p->rq_pos[o], p->rq_neg[o]};
+    for (int i = 0; i < 2; i++)
+      if (q[i].m < (1 << 30) || q[i].n < 1 || q[i].n > 62) return -1;
+  }
+  return 0;
+}
+
+size_t fv_conv2d_s8_packed_size(fv_conv_isa isa, const fv_conv2d_params *g) {
+  fv_conv_layout L;
+  return fv_conv_layout_init(&L, isa, FV_DT_S8, g) ? 0 : L.packed_bytes;
+}
+
+size_t fv_conv2d_s8_scratch_size(fv_conv_isa isa, const fv_conv2d_params *g, int rows) {
+  (void)rows;
+  fv_conv_layout L;
+  return fv_conv_layout_init(&L, isa, FV_DT_S8, g) ? 0 : L.scratch_bytes;
+}
+
+/* Weight (ic, ky, kx) of output channel oc, 0 outside the tensor (padding). */
+static int32_t w_at(const int8_t *w, const fv_conv2d_params *g, int oc, int ic, int tap) {
+  if (oc >= g->out_c || ic >= g->in_c) return 0;
+  return w[((size_t)oc * g->in_c + ic) * g->k_h * g->k_w + tap];
+}
+
+int fv_conv2d_s8_pack(fv_conv_isa isa, const fv_conv2d_s8_params *p, const int8_t *w, void *packed) {
+  const fv_conv2d_params *g = &p->geom;
+  fv_conv_layout L;
+  if (fv_conv2d_s8_check(p) || fv_conv_layout_init(&L, isa, FV_DT_S8, g)) return -1;
+  uint8_t *blob = packed;
+  memset(blob, 0, L.packed_bytes);
+  fv_conv_header h;
+  header_init(&h, &L, g);
+  h.in_zp = p->in_zp, h.out_zp = p->out_zp, h.out_min = p->out_min, h.out_max = p->out_max;
+  for (int o = 0; o < g->out_c; o++)
+    if (p->rq_pos[o].m != p->rq_neg[o].m || p->rq_pos[o].n != p->rq_neg[o].n) h.leaky = 1;
+  memcpy(blob, &h, sizeof h);
+
+  /* The kernels add sum(w * v) over every tap, padding included, where v is
+   * what the repacked row holds: fold the rest of w * (x - in_zp) into the bias. */
+  const int taps = g->k_h * g->k_w;
+  const int32_t fold = isa == FV_ISA_AVX512VNNI ? p->in_zp + 128 : isa == FV_ISA_NEONDOT ? p->in_zp : 0;
+  for (int o = 0; o < L.out_c_pad; o++) {
+    fv_conv_chan c = {0, 1 << 30, 31, 1 << 30, 31, 0, 0, 0};
+    if (o < g->out_c) {
+      int64_t sum = 0;
+      for (int i = 0; i < g->in_c * taps; i++) sum += w[(size_t)o * g->in_c * taps + i];
+      int64_t b = (int64_t)p->bias[o] - (int64_t)fold * sum;  /* |b| < 2^31 by the bound on K */
+      if (b < INT32_MIN || b > INT32_MAX) return -1;
+      c = (fv_conv_chan){(int32_t)b, p->rq_pos[o].m, p->rq_pos[o].n, p->rq_neg[o].m, p->rq_neg[o].n, 0, 0, 0};
+    }
+    memcpy(blob + L.chan_off + sizeof c * o, &c, sizeof c);
+  }
+
+  uint8_t *wb = blob + L.w_off;
+  if (isa == FV_ISA_REF) {
+    memcpy(wb, w, (size_t)g->out_c * g->in_c * taps);
+    return 0;
+  }
+  /* [block][kstep = (group, ky, kx)][nr_b][kg] with nr_b = nr, or out_c % nr
+   * for an unpadded last block */
+  const size_t block_stride = (size_t)L.ksteps * L.nr * L.kg * L.welem;
+  for (int b = 0; b < L.blocks; b++) {
+    const int nr_b = L.pad_oc || (b + 1) * L.nr <= g->out_c ? L.nr : g->out_c - b * L.nr;
+    for (int k = 0; k < L.ksteps; k++) {
+      const int grp = k / taps, tap = k % taps;
+      for (int j = 0; j < nr_b; j++)
+        for (int e = 0; e < L.kg; e++) {
+          const int32_t v = w_at(w, g, b * L.nr + j, grp * L.kg + e, tap);
+          uint8_t *dst = wb + b * block_stride + (((size_t)k * nr_b + j) * L.kg + e) * L.welem;
+          if (L.welem == 1) {
+            *dst = (uint8_t)(int8_t)v;
+          } else {
+            const int16_t v16 = (int16_t)v;
+            memcpy(dst, &v16, sizeof v16);
+          }
+        }
+    }
+  }
+  return 0;
+}
+
+/* --- the input-row ring --------------------------------------------------------- */
+
+void fv_conv_ring_init(fv_conv_ring *r, const fv_conv_layout *L, void *scratch) {
+  uint8_t *s = scratch;
+  r->tags = (int32_t *)(void *)s;
+  r->offs = (int32_t *)(void *)(s + L->offs_off);
+  r->base = s + L->pad_off;
+  for (int i = 0; i < L->slots; i++) r->tags[i] = INT32_MIN;
+}
+
+void fv_conv_ring_row(fv_conv_ring *r, const fv_conv_layout *L, const fv_conv2d_params *g, const void *x, int oy,
+                      int32_t in_zp, fv_conv_repack_fn repack) {
+  const int taps = g->k_h * g->k_w;
+  for (int ky = 0; ky < g->k_h; ky++) {
+    const int iy = oy * g->stride_h - g->pad_top + ky * g->dil_h;
+    size_t slot_off = 0;  /* the padding slot */
+    if (iy >= 0 && iy < g->in_h) {
+      const int s = iy % L->slots;
+      slot_off = (size_t)(1 + s) * L->slot_bytes;
+      if (r->tags[s] != iy) {
+        repack(L, g, x, iy, in_zp, r->base + slot_off);
+        r->tags[s] = iy;
+      }
+    }
+    for (int grp = 0; grp < L->groups; grp++)
+      for (int kx = 0; kx < g->k_w; kx++) {
+        const int c = kx * g->dil_w, ph = c % L->phases, q = c / L->phases;
+        const size_t off = slot_off + ((size_t)ph * L->groups + grp) * L->plane_bytes + (size_t)q * L->kg * L->elem;
+        r->offs[grp * taps + ky * g->k_w + kx] = (int32_t)off;
+      }
+  }
+}
+
+void fv_conv_fill_edges(const fv_conv_layout *L, int q_lo, int q_hi, uint8_t pad, uint8_t *plane) {
+  const size_t col = (size_t)L->kg * L->elem;
+  memset(plane, pad, col * q_lo);
+  memset(plane + col * q_hi, pad, col * (L->wq - q_hi));
+}
+
+void fv_conv_repack_generic(const fv_conv_layout *L, const fv_conv2d_params *g, const void *x, int iy,
+                            int32_t in_zp, uint8_t *slot) {
+  const uint8_t pad = fv_conv_pad_byte(L, in_zp);
+  const size_t in_plane = (size_t)g->in_h * g->in_w;
+  for (int ph = 0; ph < L->phases; ph++) {
+    int q_lo, q_hi;
+    fv_conv_phase_range(g, L, ph, &q_lo, &q_hi);
+    for (int grp = 0; grp < L->groups; grp++) {
+      uint8_t *plane = slot + ((size_t)ph * L->groups + grp) * L->plane_bytes;
+      fv_conv_fill_edges(L, q_lo, q_hi, pad, plane);
+      for (int e = 0; e < L->kg; e++) {
+        const int ic = grp * L->kg + e;
+        for (int q = q_lo; q < q_hi; q++) {
+          uint8_t *dst = plane + ((size_t)q * L->kg + e) * L->elem;
+          if (ic >= g->in_c) {
+            memset(dst, pad, (size_t)L->elem);
+            continue;
+          }
+          const size_t src = ic * in_plane + (size_t)iy * g->in_w + (size_t)q * L->phases + ph - g->pad_left;
+          if (L->dt == FV_DT_S8) {
+            const int8_t v = ((const int8_t *)x)[src];
+            if (L->elem == 1) {
+              *dst = L->isa == FV_ISA_AVX512VNNI ? (uint8_t)(v ^ 0x80) : (uint8_t)v;
+            } else {
+              const int16_t d = (int16_t)(v - in_zp);
+              memcpy(dst, &d, sizeof d);
+            }
+          } else {
+            const float f = L->dt == FV_DT_F32 ? ((const float *)x)[src] : fv_f32_from_f16(((const uint16_t *)x)[src]);
+            memcpy(dst, &f, sizeof f);
+          }
+        }
+      }
+    }
+  }
+}
+
+/* --- scalar REF variants: the definitions, restricted to a row range -------------- */
+
+static const fv_conv_chan *chans(const void *packed) {
+  return (const fv_conv_chan *)(const void *)((const uint8_t *)packed + sizeof(fv_conv_header));
+}
+
+static void s8_run_ref(const fv_conv_layout *L, const fv_conv2d_s8_params *p, const void *packed, const int8_t *x,
+                       int8_t *y, int oy0, int oy1) {
+  const fv_conv2d_params *g = &p->geom;
+  const fv_conv_header *h = packed;
+  const fv_conv_chan *ch = chans(packed);
+  const int8_t *w = (const int8_t *)packed + L->w_off;
+  const int taps = g->k_h * g->k_w;
+  for (int oc = 0; oc < g->out_c; oc++)
+    for (int oy = oy0; oy < oy1; oy++)
+      for (int ox = 0; ox < g->out_w; ox++) {
+        int32_t acc = ch[oc].bias;
+        for (int ic = 0; ic < g->in_c; ic++) {
+          const int8_t *wk = w + ((size_t)oc * g->in_c + ic) * taps;
+          const int8_t *xc = x + (size_t)ic * g->in_h * g->in_w;
+          for (int ky = 0; ky < g->k_h; ky++) {
+            const int iy = oy * g->stride_h - g->pad_top + ky * g->dil_h;
+            if (iy < 0 || iy >= g->in_h) continue;
+            for (int kx = 0; kx < g->k_w; kx++) {
+              const int ix = ox * g->stride_w - g->pad_left + kx * g->dil_w;
+              if (ix >= 0 && ix < g->in_w) acc += wk[ky * g->k_w + kx] * ((int32_t)xc[(size_t)iy * g->in_w + ix] - h->in_zp);
+            }
+          }
+        }
+        const fv_requant rq = acc >= 0 ? (fv_requant){ch[oc].m_pos, ch[oc].n_pos} : (fv_requant){ch[oc].m_neg, ch[oc].n_neg};
+        y[((size_t)oc * g->out_h + oy) * g->out_w + ox] = fv_clamp_s8(h->out_zp + fv_requantize(acc, rq), h->out_min, h->out_max);
+      }
+}
+
+/* --- dispatch --------------------------------------------------------------------- */
+
+#if defined(__x86_64__) || defined(__i386__)
+static int cpu_has(fv_conv_isa isa) {
+  __builtin_cpu_init();
+  switch (isa) {
+  case FV_ISA_AVX2: return __builtin_cpu_supports("avx2") != 0;
+  case FV_ISA_AVX512F: return __builtin_cpu_supports("avx512f") != 0;
+  case FV_ISA_AVX512VNNI:
+    return __builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512bw") &&
+           __builtin_cpu_supports("avx512vl") && __builtin_cpu_supports("avx512vnni");
+  default: return 1;
+  }
+}
+#else
+static int cpu_has(fv_conv_isa isa) {  /* Arm: the board's flags decide at compile time */
+  (void)isa;
+  return 1;
+}
+#endif
+
+static fv_conv2d_s8_run_fn s8_kernel(fv_conv_isa isa) {
+  fv_conv2d_s8_run_fn f = NULL;
+  switch (isa) {
+  case FV_ISA_AVX2: f = fv_conv2d_s8_avx2_kernel(); break;
+  case FV_ISA_AVX512VNNI: f = fv_conv2d_s8_avx512vnni_kernel(); break;
+  case FV_ISA_NEON: f = fv_conv2d_s8_neon_kernel(); break;
+  case FV_ISA_NEONDOT: f = fv_conv2d_s8_neondot_kernel(); break;
+  default: return NULL;
+  }
+  return f && cpu_has(isa) ? f : NULL;
+}
+
+int fv_conv2d_s8_isa_available(fv_conv_isa isa) { return isa == FV_ISA_REF || s8_kernel(isa) != NULL; }
+
+fv_conv_isa fv_conv2d_s8_best_isa(void) {
+  static const fv_conv_isa order[] = {FV_ISA_AVX512VNNI, FV_ISA_AVX2, FV_ISA_NEONDOT, FV_ISA_NEON};
+  for (size_t i = 0; i < sizeof order / sizeof order[0]; i++)
+    if (s8_kernel(order[i])) return order[i];
+  return FV_ISA_REF;
+}
+
+static int rows_ok(int oy0, int oy1, int out_h) { return oy0 >= 0 && oy0 <= oy1 && oy1 <= out_h; }
+
+int fv_conv2d_s8_run(fv_conv_isa isa, const fv_conv2d_s8_params *p, const void *packed, const int8_t *x,
+                     int8_t *y, int oy_begin, int oy_end, void *scratch) {
+  fv_conv_layout L;
+  if (fv_conv_layout_init(&L, isa, FV_DT_S8, &p->geom) || !fv_conv_packed_matches(packed, isa, FV_DT_S8, &p->geom) ||
+      !rows_ok(oy_begin, oy_end, p->geom.out_h))
+    return -1;
+  if (oy_begin == oy_end) return 0;
+  if (isa == FV_ISA_REF) {
+    s8_run_ref(&L, p, packed, x, y, oy_begin, oy_end);
+    return 0;
+  }
+  fv_conv2d_s8_run_fn f = s8_kernel(isa);
+  if (!f) return -1;
+  f(&L, p, packed, x, y, oy_begin, oy_end, scratch);
+  return 0;
+}
+
+/* --- f32 and f16 -------------------------------------------------------------------- */
+
+static int float_pack(fv_conv_isa isa, fv_conv_dtype dt, const fv_conv2d_params *g, const void *w, const void *bias,
+                      void *packed) {
+  fv_conv_layout L;
+  if (fv_conv_layout_init(&L, isa, dt, g)) return -1;
+  uint8_t *blob = packed;
+  memset(blob, 0, L.packed_bytes);
+  fv_conv_header h;
+  header_init(&h, &L, g);
+  memcpy(blob, &h, sizeof h);
+  const int taps = g->k_h * g->k_w;
+  const size_t nw = (size_t)g->out_c * g->in_c * taps;
+  for (int o = 0; o < L.out_c_pad; o++) {
+    float b = 0.0f;
+    if (o < g->out_c && bias) b = dt == FV_DT_F32 ? ((const float *)bias)[o] : fv_f32_from_f16(((const uint16_t *)bias)[o]);
+    fv_conv_chan c = {0, 0, 0, 0, 0, 0, 0, 0};
+    memcpy(&c.bias, &b, sizeof b);
+    memcpy(blob + L.chan_off + sizeof c * o, &c, sizeof c);
+  }
+  uint8_t *wb = blob + L.w_off;
+  if (isa == FV_ISA_REF) {
+    memcpy(wb, w, nw * L.welem);
+    return 0;
+  }
+  const size_t block_stride = (size_t)L.ksteps * L.nr * L.welem;
+  for (int b = 0; b < L.blocks; b++) {
+    const int nr_b = L.pad_oc || (b + 1) * L.nr <= g->out_c ? L.nr : g->out_c - b * L.nr;
+    for (int k = 0; k < L.ksteps; k++)  /* kg = 1: k-step = (ic, ky, kx), the reference's order */
+      for (int j = 0; j < nr_b; j++) {
+        const int oc = b * L.nr + j;
+        float v = 0.0f;
+        if (oc < g->out_c) {
+          const size_t i = (size_t)oc * g->in_c * taps + k;
+          v = dt == FV_DT_F32 ? ((const float *)w)[i] : fv_f32_from_f16(((const uint16_t *)w)[i]);
+        }
+        memcpy(wb + b * block_stride + ((size_t)k * nr_b + j) * sizeof v, &v, sizeof v);
+      }
+  }
+  return 0;
+}
+
+/* out = act(bias + sum of x*w over the taps inside, in (ic, ky, kx) order) */
+static float float_ref_pixel(const fv_conv_layout *L, const fv_conv2d_params *g, const void *packed, const void *x,
+                             int oc, int oy, int ox) {
+  const uint8_t *wb = (const uint8_t *)packed + L->w_off;
+  const int taps = g->k_h * g->k_w;
+  float acc;
+  memcpy(&acc, &chans(packed)[oc].bias, sizeof acc);
+  for (int ic = 0; ic < g->in_c; ic++)
+    for (int ky = 0; ky < g->k_h; ky++) {
+      const int iy = oy * g->stride_h - g->pad_top + ky * g->dil_h;
+      if (iy < 0 || iy >= g->in_h) continue;
+      for (int kx = 0; kx < g->k_w; kx++) {
+        const int ix = ox * g->stride_w - g->pad_left + kx * g->dil_w;
+        if (ix < 0 || ix >= g->in_w) continue;
+        const size_t xi = ((size_t)ic * g->in_h + iy) * g->in_w + ix, wi = ((size_t)oc * g->in_c + ic) * taps + ky * g->k_w + kx;
+        float xv, wv;
+        if (L->dt == FV_DT_F32) {
+          xv = ((const float *)x)[xi];
+          memcpy(&wv, wb + wi * sizeof wv, sizeof wv);
+        } else {
+          uint16_t wh;
+          memcpy(&wh, wb + wi * sizeof wh, sizeof wh);
+          xv = fv_f32_from_f16(((const uint16_t *)x)[xi]), wv = fv_f32_from_f16(wh);
+        }
+        acc += xv * wv;
+      }
+    }
+  return fv_unary_f32(g->act, acc);
+}
+
+/* Round to binary16 saturating at +-65504, as fv_round_f16_ref does. */
+static uint16_t f16_saturate(float v) {
+  if (v > FV_F16_MAX) v = FV_F16_MAX;
+  if (v < -FV_F16_MAX) v = -FV_F16_MAX;
+  return fv_f16_from_f32(v);
+}
+
+static int f32_cpu_isa(fv_conv_isa isa) {
+  switch (isa) {
+  case FV_ISA_REF: return 1;
+  case FV_ISA_AVX512F: return fv_conv2d_f32_avx512_kernel() && cpu_has(isa);
+  case FV_ISA_NEON: return fv_conv2d_f32_neon_kernel() != NULL;
+  default: return 0;
+  }
+}
+
+int fv_conv2d_f32_isa_available(fv_conv_isa isa) { return f32_cpu_isa(isa); }
+
+fv_conv_isa fv_conv2d_f32_best_isa(void) {
+  return f32_cpu_isa(FV_ISA_AVX512F) ? FV_ISA_AVX512F : f32_cpu_isa(FV_ISA_NEON) ? FV_ISA_NEON : FV_ISA_REF;
+}
+
+size_t fv_conv2d_f32_packed_size(fv_conv_isa isa, const fv_conv2d_params *g) {
+  fv_conv_layout L;
+  return fv_conv_layout_init(&L, isa, FV_DT_F32, g) ? 0 : L.packed_bytes;
+}
+
+int fv_conv2d_f32_pack(fv_conv_isa isa, const fv_conv2d_params *g, const float *w, const float *bias,
+                       void *packed) {
+  return float_pack(isa, FV_DT_F32, g, w, bias, packed);
+}
+
+size_t fv_conv2d_f32_scratch_size(fv_conv_isa isa, const fv_conv2d_params *g, int rows) {
+  (void)rows;
+  fv_conv_layout L;
+  return fv_conv_layout_init(&L, isa, FV_DT_F32, g) ? 0 : L.scratch_bytes;
+}
+
+int fv_conv2d_f32_run(fv_conv_isa isa, const fv_conv2d_params *g, const void *packed, const float *x, float *y,
+                      int oy_begin, int oy_end, void *scratch) {
+  fv_conv_layout L;
+  if (fv_conv_layout_init(&L, isa, FV_DT_F32, g) || !fv_conv_packed_matches(packed, isa, FV_DT_F32, g) ||
+      !rows_ok(oy_begin, oy_end, g->out_h) || !f32_cpu_isa(isa))
+    return -1;
+  if (isa == FV_ISA_REF) {
+    for (int oc = 0; oc < g->out_c; oc++)
+      for (int oy = oy_begin; oy < oy_end; oy++)
+        for (int ox = 0; ox < g->out_w; ox++)
+          y[((size_t)oc * g->out_h + oy) * g->out_w + ox] = float_ref_pixel(&L, g, packed, x, oc, oy, ox);
+    return 0;
+  }
+  fv_conv2d_f32_run_fn f = isa == FV_ISA_AVX512F ? fv_conv2d_f32_avx512_kernel() : fv_conv2d_f32_neon_kernel();
+  if (oy_begin < oy_end) f(&L, g, packed, x, y, oy_begin, oy_end, scratch);
+  return 0;
+}
+
+static int f16_cpu_isa(fv_conv_isa isa) {
+  return isa == FV_ISA_REF || (isa == FV_ISA_NEONFP16 && fv_conv2d_f16_neonfp16_kernel() != NULL);
+}
+
+int fv_conv2d_f16_isa_available(fv_conv_isa isa) { return f16_cpu_isa(isa); }
+
+fv_conv_isa fv_conv2d_f16_best_isa(void) { return f16_cpu_isa(FV_ISA_NEONFP16) ? FV_ISA_NEONFP16 : FV_ISA_REF; }
+
+size_t fv_conv2d_f16_packed_size(fv_conv_isa isa, const fv_conv2d_params *g) {
+  fv_conv_layout L;
+  return fv_conv_layout_init(&L, isa, FV_DT_F16, g) ? 0 : L.packed_bytes;
+}
+
+int fv_conv2d_f16_pack(fv_conv_isa isa, const fv_conv2d_params *g, const uint16_t *w, const uint16_t *bias,
+                       void *packed) {
+  return float_pack(isa, FV_DT_F16, g, w, bias, packed);
+}
+
+size_t fv_conv2d_f16_scratch_size(fv_conv_isa isa, const fv_conv2d_params *g, int rows) {
+  (void)rows;
+  fv_conv_layout L;
+  return fv_conv_layout_init(&L, isa, FV_DT_F16, g) ? 0 : L.scratch_bytes;
+}
+
+int fv_conv2d_f16_run(fv_conv_isa isa, const fv_conv2d_params *g, const void *packed, const uint16_t *x,
+                      uint16_t *y, int oy_begin, int oy_end, void *scratch) {
+  fv_conv_layout L;
+  if (fv_conv_layout_init(&L, isa, FV_DT_F16, g) || !fv_conv_packed_matches(packed, isa, FV_DT_F16, g) ||
+      !rows_ok(oy_begin, oy_end, g->out_h) || !f16_cpu_isa(isa))
+    return -1;
+  if (isa == FV_ISA_REF) {
+    for (int oc = 0; oc < g->out_c; oc++)
+      for (int oy = oy_begin; oy < oy_end; oy++)
+        for (int ox = 0; ox < g->out_w; ox++)
+          y[((size_t)oc * g->out_h + oy) * g->out_w + ox] = f16_saturate(float_ref_pixel(&L, g, packed, x, oc, oy, ox));
+    return 0;
+  }
+  if (oy_begin < oy_end) fv_conv2d_f16_neonfp16_kernel()(&L, g, packed, x, y, oy_begin, oy_end, scratch);
+  return 0;
+}
