@@ -4,6 +4,8 @@
  *                                                        <input>.npy per input; recurrent state
  *                                                        carried; DIR/<frame>/<output>.npy
  *   --repeat N    run every frame N times (a soak; outputs of the last run are written)
+ *   --profile F   (built with -DFV_PROFILE) a Chrome/Perfetto trace of every layer of every
+ *                 frame: frames as slices, layers nested in them
  * Memory is allocated once at start-up; the arena has canary words at both
  * ends, checked after every frame.  Built with -DFV_ARENA_POISON, dead buffers
  * are also filled with 0xa5 after each layer. */
@@ -34,6 +36,54 @@ static int canaries_ok(const unsigned char *p, size_t size) {
     if (p[-1 - (long)i] != 0xc5 || p[size + i] != 0xc5) return 0;
   return 1;
 }
+
+#ifdef FV_PROFILE
+#define MAX_EVENTS (1 << 20)
+typedef struct event { int step; long long t0, t1; } event;
+static event *events;
+static size_t num_events;
+
+long long fv_profile_now(void) {
+  struct timespec ts;
+  clock_gettime(CLOCK_MONOTONIC_RAW, &ts);
+  return (long long)ts.tv_sec * 1000000000LL + ts.tv_nsec;
+}
+
+void fv_profile_layer(int step, long long t0, long long t1) {
+  if (events && num_events < MAX_EVENTS) events[num_events++] = (event){step, t0, t1};
+}
+
+/* Frames are slices on one track, layers nested inside them (ts/dur in us). */
+static int write_trace(const char *path, const long long *frame_t0, const long long *frame_t1, size_t frames) {
+  char tmp[4200];
+  snprintf(tmp, sizeof tmp, "%s.tmp", path);
+  FILE *f = fopen(tmp, "w");
+  if (!f) {
+    fprintf(stderr, "model_run: %s: cannot create: %s\n", tmp, strerror(errno));
+    return 1;
+  }
+  long long base = frames ? frame_t0[0] : 0;
+  fprintf(f, "{\"displayTimeUnit\": \"ms\", \"otherData\": {\"model\": \"%s\", \"precision\": \"%s\"},\n \"traceEvents\": [\n",
+          fv_compiled_model.name, fv_compiled_model.precision);
+  fprintf(f, "  {\"name\": \"thread_name\", \"ph\": \"M\", \"pid\": 1, \"tid\": 1, \"args\": {\"name\": \"main\"}}");
+  for (size_t i = 0; i < frames; i++)
+    fprintf(f, ",\n  {\"name\": \"frame %zu\", \"cat\": \"frame\", \"ph\": \"X\", \"pid\": 1, \"tid\": 1, \"ts\": %.3f, \"dur\": %.3f}", i,
+            (frame_t0[i] - base) * 1e-3, (frame_t1[i] - frame_t0[i]) * 1e-3);
+  for (size_t i = 0; i < num_events; i++) {
+    const fv_model_layer *l = &fv_model_layers[events[i].step];
+    fprintf(f, ",\n  {\"name\": \"%s\", \"cat\": \"%s\", \"ph\": \"X\", \"pid\": 1, \"tid\": 1, \"ts\": %.3f, \"dur\": %.3f, "
+               "\"args\": {\"step\": %d, \"macs\": %lld}}", l->name, l->op, (events[i].t0 - base) * 1e-3,
+            (events[i].t1 - events[i].t0) * 1e-3, events[i].step, l->macs);
+  }
+  fputs("\n]}\n", f);
+  if (fclose(f) || rename(tmp, path)) {
+    remove(tmp);
+    fprintf(stderr, "model_run: %s: write failed\n", path);
+    return 1;
+  }
+  return 0;
+}
+#endif
 
 static size_t io_count(const fv_model_io *io) {
   return (size_t)io->dims[0] * io->dims[1] * io->dims[2] * io->dims[3];
@@ -85,7 +135,7 @@ static int save_outputs(const fv_model *m, float *const *outs, const char *dir) 
 
 int main(int argc, char **argv) {
   const fv_model *m = &fv_compiled_model;
-  const char *out = NULL, *frames = NULL, *given[MAX_IO] = {0};
+  const char *out = NULL, *frames = NULL, *given[MAX_IO] = {0}, *profile = NULL;
   long repeat = 1;
   for (int i = 1; i < argc; i++) {
     if (!strcmp(argv[i], "--help")) {
@@ -94,6 +144,7 @@ int main(int argc, char **argv) {
     } else if (!strcmp(argv[i], "--out") && i + 1 < argc) out = argv[++i];
     else if (!strcmp(argv[i], "--frames") && i + 1 < argc) frames = argv[++i];
     else if (!strcmp(argv[i], "--repeat") && i + 1 < argc) repeat = atol(argv[++i]);
+    else if (!strcmp(argv[i], "--profile") && i + 1 < argc) profile = argv[++i];
     else if (!strcmp(argv[i], "--input") && i + 1 < argc) {
       char *eq = strchr(argv[++i], '=');
       int k = -1;
@@ -132,6 +183,16 @@ int main(int argc, char **argv) {
     num_frames = gl.gl_pathc;
   }
   double *times = malloc(num_frames * (size_t)repeat * sizeof *times);
+#ifdef FV_PROFILE
+  long long *frame_t0 = malloc(num_frames * (size_t)repeat * sizeof *frame_t0);
+  long long *frame_t1 = malloc(num_frames * (size_t)repeat * sizeof *frame_t1);
+  if (profile) events = malloc(MAX_EVENTS * sizeof *events);
+#else
+  if (profile) {
+    fprintf(stderr, "model_run: --profile needs a build with -DFV_PROFILE (make model_run_profile)\n");
+    return 2;
+  }
+#endif
   size_t timed = 0;
   int rc = 0;
   for (size_t f = 0; f < num_frames && !rc; f++) {
@@ -148,7 +209,13 @@ int main(int argc, char **argv) {
     }
     for (long r = 0; r < repeat && !rc; r++) {
       double t0 = now_ms();
+#ifdef FV_PROFILE
+      if (frame_t0) frame_t0[timed] = fv_profile_now();
+#endif
       rc = m->run(ctx, (const float *const *)ins, outs);
+#ifdef FV_PROFILE
+      if (frame_t1) frame_t1[timed] = fv_profile_now();
+#endif
       if (times) times[timed++] = now_ms() - t0;
       if (!canaries_ok(arena, m->arena_size) || !canaries_ok(state, m->state_size)) {
         fprintf(stderr, "model_run: %s wrote outside its arena or state\n", m->name);
@@ -172,6 +239,9 @@ int main(int argc, char **argv) {
     qsort(times, timed, sizeof *times, cmp_double);
     printf("%s (%s): %zu frames, median %.3f ms/frame\n", m->name, m->precision, timed, times[timed / 2]);
   }
+#ifdef FV_PROFILE
+  if (!rc && profile && frame_t0 && frame_t1) rc = write_trace(profile, frame_t0, frame_t1, timed);
+#endif
   if (frames) globfree(&gl);
   return rc;
 }

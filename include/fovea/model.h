@@ -31,4 +31,13 @@ typedef struct fv_model {
   int (*run)(void *context, const float *const *inputs, float *const *outputs);
 } fv_model;
 
+/* Every generated model also defines its layer table (in schedule order), for
+ * profiles: layer `step` of FV_PROFILE's fv_profile_layer(step, t0, t1). */
+typedef struct fv_model_layer {
+  const char *name, *op;
+  long long macs;
+} fv_model_layer;
+extern const int fv_model_num_layers;
+extern const fv_model_layer fv_model_layers[];
+
 #endif
