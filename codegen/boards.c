@@ -1,0 +1,157 @@
+/* Board profiles (boards/<name>.mk) into fv_board. */
+#include <errno.h>
+#include <limits.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <unistd.h>
+
+#include "boards.h"
+
+static const char *skip_space(const char *s) {
+  while (*s == ' ' || *s == '\t') s++;
+  return s;
+}
+
+/* Copies [s, e) with the surrounding blanks removed. */
+static void copy_trimmed(char *dst, size_t cap, const char *s, const char *e) {
+  s = skip_space(s);
+  while (e > s && (e[-1] == ' ' || e[-1] == '\t' || e[-1] == '\r')) e--;
+  size_t n = (size_t)(e - s) < cap - 1 ? (size_t)(e - s) : cap - 1;
+  memcpy(dst, s, n);
+  dst[n] = 0;
+}
+
+static int parse_int(const char *v, int lo, int hi, int *out) {
+  char *end;
+  errno = 0;
+  long x = strtol(v, &end, 10);
+  if (end == v || *skip_space(end) || errno || x < lo || x > hi) return -1;
+  *out = (int)x;
+  return 0;
+}
+
+fv_status fv_board_parse(const char *text, const char *name, const char *what, fv_board *b, fv_error *err) {
+  static const char *const keys[] = {"BOARD_DESC", "BOARD_ARCH", "BOARD_CORES", "BOARD_L1D_KB", "BOARD_L2_KB",
+                                     "BOARD_L3_KB", "BOARD_DOTPROD", "BOARD_FP16", "BOARD_CLOCK_MHZ", "BOARD_CFLAGS"};
+  enum { NKEYS = sizeof keys / sizeof keys[0] };
+  int seen[NKEYS] = {0};
+  memset(b, 0, sizeof *b);
+  snprintf(b->name, sizeof b->name, "%s", name);
+  int line_no = 0;
+  for (const char *line = text; line && *line; line = strchr(line, '\n') ? strchr(line, '\n') + 1 : NULL) {
+    line_no++;
+    const char *eol = strchr(line, '\n');
+    if (!eol) eol = line + strlen(line);
+    const char *s = skip_space(line);
+    if (*s == '#' || s >= eol) continue;
+    /* KEY, then :=, ?= or = */
+    const char *k = s;
+    while (s < eol && (*s == '_' || (*s >= 'A' && *s <= 'Z') || (*s >= '0' && *s <= '9'))) s++;
+    const char *ke = s;
+    s = skip_space(s);
+    if (s < eol && (*s == ':' || *s == '?')) s++;
+    if (s >= eol || *s != '=' || ke == k) continue;  /* not an assignment: rules, conditionals */
+    s++;
+    /* make comments start at '#' (the values here never contain one) */
+    const char *ve = memchr(s, '#', (size_t)(eol - s));
+    if (!ve) ve = eol;
+    char key[64], value[sizeof b->cflags + 1];
+    copy_trimmed(key, sizeof key, k, ke);
+    copy_trimmed(value, sizeof value, s, ve);
+    int idx = -1;
+    for (int i = 0; i < NKEYS; i++)
+      if (!strcmp(key, keys[i])) idx = i;
+    if (idx < 0) continue;
+    /* the longest field holds sizeof b->cflags - 1 characters */
+    size_t cap = idx == 0 ? sizeof b->desc : idx == 1 ? sizeof b->arch : idx == 9 ? sizeof b->cflags : sizeof value;
+    if (strlen(value) >= cap) return fv_fail(err, FV_ERR_FORMAT, "%s:%d: %s: value too long", what, line_no, key);
+    int bad = 0;
+    switch (idx) {
+    case 0: copy_trimmed(b->desc, sizeof b->desc, s, ve); break;
+    case 1: copy_trimmed(b->arch, sizeof b->arch, s, ve); bad = !value[0]; break;
+    case 2: bad = parse_int(value, 1, 1024, &b->cores); break;
+    case 3: bad = parse_int(value, 1, 1 << 20, &b->l1d_kb); break;
+    case 4: bad = parse_int(value, 1, 1 << 20, &b->l2_kb); break;
+    case 5: bad = parse_int(value, 0, 1 << 22, &b->l3_kb); break;
+    case 6: bad = parse_int(value, 0, 1, &b->dotprod); break;
+    case 7: bad = parse_int(value, 0, 1, &b->fp16); break;
+    case 8: bad = parse_int(value, 1, 100000, &b->clock_mhz); break;
+    case 9: copy_trimmed(b->cflags, sizeof b->cflags, s, ve); break;
+    }
+    if (bad)
+      return fv_fail(err, FV_ERR_FORMAT, "%s:%d: %s := '%s' is not a valid value", what, line_no, key, value);
+    seen[idx] = 1;
+  }
+  for (int i = 0; i < NKEYS; i++)
+    if (!seen[i]) return fv_fail(err, FV_ERR_FORMAT, "%s: %s is missing", what, keys[i]);
+  return FV_OK;
+}
+
+static char *read_text(const char *path) {
+  FILE *f = fopen(path, "rb");
+  if (!f) return NULL;
+  size_t cap = 4096, len = 0;
+  char *buf = malloc(cap);
+  while (buf) {
+    size_t got = fread(buf + len, 1, cap - 1 - len, f);
+    len += got;
+    if (len < cap - 1) break;
+    char *nb = cap < (1u << 20) ? realloc(buf, cap * 2) : NULL;
+    if (!nb) { free(buf); buf = NULL; break; }
+    buf = nb, cap *= 2;
+  }
+  fclose(f);
+  if (buf) buf[len] = 0;
+  return buf;
+}
+
+static int valid_name(const char *s) {
+  if (!*s || strlen(s) >= 64) return 0;
+  for (; *s; s++)
+    if (!((*s >= 'a' && *s <= 'z') || (*s >= 'A' && *s <= 'Z') || (*s >= '0' && *s <= '9') || *s == '_' || *s == '-'))
+      return 0;
+  return 1;
+}
+
+static fv_status load_path(const char *path, const char *name, fv_board *b, fv_error *err) {
+  char *text = read_text(path);
+  if (!text) return fv_fail(err, FV_ERR_IO, "%s: cannot read board profile: %s", path, strerror(errno));
+  fv_status st = fv_board_parse(text, name, path, b, err);
+  free(text);
+  return st;
+}
+
+fv_status fv_board_load(const char *name, fv_board *b, fv_error *err) {
+  size_t len = strlen(name);
+  if (len > 3 && !strcmp(name + len - 3, ".mk")) {
+    const char *base = strrchr(name, '/') ? strrchr(name, '/') + 1 : name;
+    char stem[64];
+    snprintf(stem, sizeof stem, "%.*s", (int)(strlen(base) - 3), base);
+    return load_path(name, stem, b, err);
+  }
+  if (!valid_name(name)) return fv_fail(err, FV_ERR_ARG, "board '%s': not a board name", name);
+  char path[PATH_MAX + 80];
+  const char *env = getenv("FOVEA_BOARDS");
+  if (env && *env) {
+    snprintf(path, sizeof path, "%s/%s.mk", env, name);
+    if (access(path, R_OK) == 0) return load_path(path, name, b, err);
+  }
+  snprintf(path, sizeof path, "boards/%s.mk", name);
+  if (access(path, R_OK) == 0) return load_path(path, name, b, err);
+  /* next to the binary: walk up from its directory */
+  char exe[PATH_MAX];
+  ssize_t n = readlink("/proc/self/exe", exe, sizeof exe - 1);
+  if (n > 0) {
+    exe[n] = 0;
+    for (int up = 0; up < 5; up++) {
+      char *slash = strrchr(exe, '/');
+      if (!slash) break;
+      *slash = 0;
+      snprintf(path, sizeof path, "%s/boards/%s.mk", exe, name);
+      if (access(path, R_OK) == 0) return load_path(path, name, b, err);
+    }
+  }
+  return fv_fail(err, FV_ERR_IO, "board '%s': no boards/%s.mk (looked in $FOVEA_BOARDS, ./boards and above the binary)",
+                 name, name);
+}

@@ -1,0 +1,31 @@
+/* Board profiles: boards/<name>.mk, the Makefile fragment that also sets the
+ * compiler flags, read here for what the planners need to know about the SoC
+ * (core count, cache sizes, dotprod/fp16, clock). */
+#ifndef FV_CODEGEN_BOARDS_H
+#define FV_CODEGEN_BOARDS_H
+
+#include "fovea/status.h"
+
+typedef struct fv_board {
+  char name[64];          /* "xr2": the file name without .mk */
+  char desc[128];         /* BOARD_DESC */
+  char arch[32];          /* BOARD_ARCH: aarch64, armv7, x86_64 */
+  int cores;              /* BOARD_CORES */
+  int l1d_kb, l2_kb, l3_kb; /* BOARD_L1D_KB, BOARD_L2_KB (per core), BOARD_L3_KB (0: none) */
+  int dotprod, fp16;      /* BOARD_DOTPROD, BOARD_FP16: 0 or 1 */
+  int clock_mhz;          /* BOARD_CLOCK_MHZ */
+  char cflags[256];       /* BOARD_CFLAGS: what generated code is compiled with */
+} fv_board;
+
+/* Parses the text of a profile: `KEY := value` lines (also `=` and `?=`),
+ * comments and other lines ignored.  Every field above must be present and
+ * the numbers well formed; `what` names the file in messages. */
+fv_status fv_board_parse(const char *text, const char *name, const char *what, fv_board *b, fv_error *err);
+
+/* Reads a profile.  `name` is a path ending in .mk, or a board name looked up
+ * as boards/<name>.mk in $FOVEA_BOARDS (a directory), then ./boards, then
+ * boards/ in the directories above the running binary (build/host/fovea sits
+ * two levels below the repository root). */
+fv_status fv_board_load(const char *name, fv_board *b, fv_error *err);
+
+#endif
