@@ -66,8 +66,8 @@ fv_status fv_graph_insert_conversions(fv_graph *g, fv_error *err) {
   free(g->nodes);
   g->nodes = nodes;
   g->num_nodes = num_order;
-  for (int i = 0; i < g->num_nodes; i++)
-    for (int k = 0; k < g->nodes[i].num_outputs; k++) g->tensors[g->nodes[i].outputs[k]].producer = i;
+  for (int i = 0; i < g->num_nodes; i++)  /* a dead fused node may still name the tensor */
+    for (int k = 0; k < g->nodes[i].num_outputs && !g->nodes[i].dead; k++) g->tensors[g->nodes[i].outputs[k]].producer = i;
   free(made);
   free(order);
   return FV_OK;

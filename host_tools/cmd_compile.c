@@ -13,7 +13,7 @@
 /* Code generation without --plan (host_tools/generate.c).  Repeated from
  * generate.h so this file builds whether or not that declaration has landed;
  * the compiler checks the two agree. */
-int fv_compile_generate(int argc, char **argv);
+#include "generate.h"
 
 static const char *compile_usage =
     "usage: fovea compile MODEL.onnx --plan [--precision int8|fp16|fp32] [--board BOARD] [--size WxH]\n"

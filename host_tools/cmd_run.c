@@ -30,7 +30,9 @@ static const char *run_usage =
     "                  directories, each is a frame of <input>.npy files (the generated runner's\n"
     "                  format) and DIR/<frame>/<output>.npy is written; else DIR/<frame name>.exr\n"
     "                  with the bound outputs\n"
-    "  --out DIR       output directory (created if missing)\n";
+    "  --out DIR       output directory (created if missing)\n"
+    "  --dump-inputs D with EXR frames: also write each frame's bound inputs as D/<frame>/<input>.npy,\n"
+    "                  the frame format of a generated model_run\n";
 
 static int fail(const char *msg) {
   fprintf(stderr, "fovea run: %s\n", msg);
@@ -149,9 +151,33 @@ done:
 typedef struct frame_run {
   fv_host_model *m;
   const fv_run_precision *prec;
-  const char *out_dir;
+  const char *out_dir, *dump_dir;
   double total_ms;
 } frame_run;
+
+/* The bound inputs of a frame as DIR/<frame>/<input>.npy: the frame format of
+ * generated runners, so they can be fed the same frames. */
+static fv_status dump_inputs(fv_host_model *m, const char *dir, const char *frame, fv_error *err) {
+  char copy[4096], sub[4096 + 256];
+  snprintf(copy, sizeof copy, "%s", frame);
+  char *dot = strrchr(copy, '.');
+  if (dot) *dot = 0;
+  snprintf(sub, sizeof sub, "%s/%s", dir, basename(copy));
+  if (mkdir(dir, 0777) && errno != EEXIST) return fv_fail(err, FV_ERR_IO, "%s: cannot create: %s", dir, strerror(errno));
+  if (mkdir(sub, 0777) && errno != EEXIST) return fv_fail(err, FV_ERR_IO, "%s: cannot create: %s", sub, strerror(errno));
+  for (int i = 0; i < m->graph.num_inputs; i++) {
+    int t = m->graph.inputs[i];
+    if (fv_host_model_is_state_input(m, t)) continue;
+    const fv_tensor *ts = &m->graph.tensors[t];
+    fv_array a = {.data = fv_interp_buffer(&m->interp, t), .rank = ts->rank};
+    memcpy(a.dims, ts->dims, sizeof(int64_t) * (size_t)ts->rank);
+    char path[8600];
+    snprintf(path, sizeof path, "%s/%s.npy", sub, ts->name);
+    fv_status st = fv_npy_write(path, &a, err);
+    if (st) return st;
+  }
+  return FV_OK;
+}
 
 static fv_status run_one_frame(void *user, const char *path, size_t index, int new_sequence,
                                const fv_exr_image *img, fv_error *err) {
@@ -164,6 +190,7 @@ static fv_status run_one_frame(void *user, const char *path, size_t index, int n
   }
   if (!st && new_sequence) fv_host_model_reset_state(r->m);
   if (!st) st = fv_host_model_bind_frame(r->m, path, img, err);
+  if (!st && r->dump_dir) st = dump_inputs(r->m, r->dump_dir, path, err);
   double t0 = now_ms();
   if (!st) st = fv_interp_run(&r->m->interp, err);
   r->total_ms += now_ms() - t0;
@@ -196,7 +223,7 @@ static int run_npy_frames(fv_host_model *m, const fv_run_precision *prec, const 
 }
 
 static int run_frames(fv_host_model *m, const fv_run_precision *prec, const char *precision, const char *pattern,
-                      const char *out_dir) {
+                      const char *out_dir, const char *dump_dir) {
   glob_t gl;
   if (glob(pattern, GLOB_ONLYDIR, NULL, &gl) == 0 && gl.gl_pathc) {
     struct stat sb;
@@ -208,7 +235,7 @@ static int run_frames(fv_host_model *m, const fv_run_precision *prec, const char
   }
   globfree(&gl);
   if (make_dir(out_dir)) return 1;
-  frame_run r = {m, prec, out_dir, 0};
+  frame_run r = {m, prec, out_dir, dump_dir, 0};
   fv_error err = {0};
   size_t n = 0;
   if (fv_for_each_frame(pattern, run_one_frame, &r, &n, &err)) return fail(err.msg);
@@ -219,7 +246,7 @@ static int run_frames(fv_host_model *m, const fv_run_precision *prec, const char
 }
 
 int fv_cmd_run(int argc, char **argv) {
-  const char *model = NULL, *out = NULL, *frames = NULL, *precision = "fp32", *qparams = NULL;
+  const char *model = NULL, *out = NULL, *frames = NULL, *precision = "fp32", *qparams = NULL, *dump = NULL;
   char *inputs[MAX_INPUTS];
   int num_inputs = 0;
   for (int i = 1; i < argc; i++) {
@@ -231,6 +258,7 @@ int fv_cmd_run(int argc, char **argv) {
     } else if (!strcmp(a, "--precision") && has_value) precision = argv[++i];
     else if (!strcmp(a, "--out") && has_value) out = argv[++i];
     else if (!strcmp(a, "--qparams") && has_value) qparams = argv[++i];
+    else if (!strcmp(a, "--dump-inputs") && has_value) dump = argv[++i];
     else if (!strcmp(a, "--frames") && has_value) frames = argv[++i];
     else if (!strcmp(a, "--input") && has_value) {
       if (num_inputs == MAX_INPUTS) return fail("too many --input options");
@@ -254,7 +282,7 @@ int fv_cmd_run(int argc, char **argv) {
   fv_host_model m;
   fv_error err = {0};
   if (fv_host_model_load(&m, model, &err)) return fail(err.msg);
-  int rc = frames ? run_frames(&m, &prec, precision, frames, out) : run_tensors(&m, &prec, num_inputs, inputs, out);
+  int rc = frames ? run_frames(&m, &prec, precision, frames, out, dump) : run_tensors(&m, &prec, num_inputs, inputs, out);
   fv_host_model_free(&m);
   return rc;
 }

@@ -6,6 +6,9 @@
 #define FV_HOST_COMMANDS_H
 
 #include <stdint.h>
+#include <stdio.h>
+
+#include "../codegen/planner.h"
 
 int fv_cmd_info(int argc, char **argv);
 int fv_cmd_run(int argc, char **argv);
@@ -17,5 +20,8 @@ int fv_cmd_compile(int argc, char **argv);
 
 /* "WxH" -> width, height; -1 when malformed. */
 int fv_parse_size(const char *s, int64_t *w, int64_t *h);
+
+/* The plan report of fovea compile --plan (host_tools/cmd_compile.c). */
+void fv_print_plan(FILE *f, const fv_graph *g, const fv_plan_config *c, const fv_model_plan *mp);
 
 #endif
