@@ -10,11 +10,6 @@
 #include "commands.h"
 #include "generate.h"
 
-/* Code generation without --plan (host_tools/generate.c).  Repeated from
- * generate.h so this file builds whether or not that declaration has landed;
- * the compiler checks the two agree. */
-#include "generate.h"
-
 static const char *compile_usage =
     "usage: fovea compile MODEL.onnx --plan [--precision int8|fp16|fp32] [--board BOARD] [--size WxH]\n"
     "                     [--io arena|caller] [--band-rows N]\n"
