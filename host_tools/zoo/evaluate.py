@@ -7,7 +7,8 @@ tests/data/focus and data/focus_eval (whichever exist).  Each denoiser runs
 every 8-frame sequence from zero state at full frame size (128x128).
 Prints a markdown table: per model, mean over sequences of the final frame's
 RMSE / PSNR / SSIM, the mean PSNR over all frames and the temporal error
-(mean over frames 1..7); the row 'input' is the 1 spp input itself.
+(mean over frames 1..7); the row 'input' is the 1 spp input itself and
+'box base' the denoisers' fixed box-filtered base without any network.
 """
 import argparse
 import json
@@ -56,6 +57,17 @@ def main():
     print(f"{len(seqs)} denoising sequences, {len(views)} focus views")
     if seqs:
         result["models"]["input"] = summarize([M.sequence_metrics(s["color"], s["reference"]) for s in seqs])
+        # the denoisers' fixed base alone (no network): exp(box_base) - 1, remodulated
+        m0 = Z.build_zoo("rdae8")
+        rows = []
+        with torch.no_grad():
+            for s in seqs:
+                t = {k: torch.from_numpy(v) for k, v in s.items()}
+                _, mod, irr = Z.denoise_features(t["color"], t["albedo"], t["normal"], t["depth"],
+                                                 t["roughness"])
+                base = Z.box_base(irr, t["depth"], m0.box3, m0.box1)
+                rows.append(M.sequence_metrics(((torch.exp(base) - 1) * mod).numpy(), s["reference"]))
+        result["models"]["box base"] = summarize(rows)
     for name in a.models:
         family = Z.ZOO[name][0]
         pt = os.path.join(Z.MODELS_DIR, name + ".pt")

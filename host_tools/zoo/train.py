@@ -220,7 +220,7 @@ def main():
     ap.add_argument("--batch", type=int, default=None)
     ap.add_argument("--crop", type=int, default=64)
     ap.add_argument("--lr", type=float, default=1e-3)
-    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--max-seqs", type=int, default=0)
     ap.add_argument("--log", default=None)
