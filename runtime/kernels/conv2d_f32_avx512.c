@@ -1,2 +1,177 @@
+/* f32 convolution, AVX-512F: within the bound of conv2d_s8.h of
+ * fv_conv2d_f32_ref (same summation order, fused multiply-add).
+ *
+ * Pixel-vectorized: one zmm holds 16 consecutive output pixels of one channel.
+ * Input rows are repacked (ring in scratch) as [phase][ic][column] floats with
+ * zeros for padding; one k-step is one input channel at one tap, in the
+ * reference's (ic, ky, kx) order, so every output is bias, then one fused
+ * multiply-add per tap in that order (padded taps add +-0).  Weights are
+ * [oc/8][k-step][nr] floats, used as 32-bit embedded broadcasts.  Tiles of mr
+ * vectors (up to 6) x nr channels (up to 8) stay in registers.  Identity,
+ * ReLU, leaky ReLU and Clip are applied in registers exactly as fv_unary_f32
+ * does; other activations by fv_unary_f32 on the stored values. */
 #include "conv2d_s8.h"
+
+#if defined(__AVX512F__)
+#include <immintrin.h>
+#include <string.h>
+
+#define NR 8
+#define MR_MAX 6
+#define INLINE static inline __attribute__((always_inline))
+
+typedef struct tile_args {
+  const uint8_t *x;    /* ring base + byte offset of the tile's first pixel */
+  const int32_t *offs; /* [ksteps] */
+  int ksteps;
+  const float *w;      /* [ksteps][nr] */
+  const float *bias;   /* nr biases, 8 floats apart (the channel records) */
+  float *y;            /* first pixel of the block's first channel */
+  size_t plane;        /* out_h * out_w */
+  int valid;           /* pixels to store */
+  fv_activation act;
+} tile_args;
+
+/* acc += x * broadcast(*w), fused, one instruction (the intrinsic makes GCC 12
+ * copy every accumulator around each FMA in this loop). */
+INLINE void fma_bcast(__m512 *acc, __m512 x, const float *w) {
+  __asm__("vfmadd231ps %2%{1to16%}, %1, %0" : "+v"(*acc) : "v"(x), "m"(*w));
+}
+
+INLINE void store16(const tile_args *t, __m512 r, int v, int j) {
+  const __m512 zero = _mm512_setzero_ps();
+  switch (t->act.op) {
+  case FV_UNARY_IDENTITY: break;
+  case FV_UNARY_RELU: r = _mm512_max_ps(r, zero); break;  /* r > 0 ? r : 0, NaN -> 0 */
+  case FV_UNARY_LEAKY_RELU:
+    r = _mm512_mask_blend_ps(_mm512_cmp_ps_mask(r, zero, _CMP_GE_OQ), _mm512_mul_ps(r, _mm512_set1_ps(t->act.alpha)), r);
+    break;
+  case FV_UNARY_CLIP: {
+    const __m512 a = _mm512_set1_ps(t->act.alpha), b = _mm512_set1_ps(t->act.beta);
+    r = _mm512_mask_blend_ps(_mm512_cmp_ps_mask(r, b, _CMP_GT_OQ), r, b);
+    r = _mm512_mask_blend_ps(_mm512_cmp_ps_mask(r, a, _CMP_LT_OQ), r, a);
+    break;
+  }
+  default: break;  /* applied after the store */
+  }
+  float *dst = t->y + t->plane * j + 16 * v;
+  const int n = t->valid - 16 * v;
+  if (n >= 16)
+    _mm512_storeu_ps(dst, r);
+  else if (n > 0)
+    _mm512_mask_storeu_ps(dst, (__mmask16)((1u << n) - 1), r);
+}
+
+#define V6(M, j) M(0, j) M(1, j) M(2, j) M(3, j) M(4, j) M(5, j)
+#define ALL(M) V6(M, 0) V6(M, 1) V6(M, 2) V6(M, 3) V6(M, 4) V6(M, 5) V6(M, 6) V6(M, 7)
+#define LIVE(v, j) ((v) < mr && (j) < nr)
+
+INLINE void tile(const tile_args *t, const int nr, const int mr) {
+  const __m512 zero = _mm512_setzero_ps();
+#define INIT(v, j) __m512 a##v##j = LIVE(v, j) ? _mm512_set1_ps(t->bias[8 * (j)]) : zero;
+  ALL(INIT)
+  const float *w = t->w;
+  for (int k = 0; k < t->ksteps; k++) {
+    const float *xk = (const float *)(const void *)(t->x + t->offs[k]);
+#define LOADX(v) const __m512 x##v = (v) < mr ? _mm512_loadu_ps(xk + 16 * (v)) : zero;
+    LOADX(0) LOADX(1) LOADX(2) LOADX(3) LOADX(4) LOADX(5)
+#define MAC(v, j) if (LIVE(v, j)) fma_bcast(&a##v##j, x##v, w + (j));
+#define MACJ(j) if ((j) < nr) { V6(MAC, j) }
+    MACJ(0) MACJ(1) MACJ(2) MACJ(3) MACJ(4) MACJ(5) MACJ(6) MACJ(7)
+    w += nr;
+  }
+#define STORE(v, j) if (LIVE(v, j)) store16(t, a##v##j, v, j);
+  ALL(STORE)
+#undef INIT
+#undef LOADX
+#undef MAC
+#undef MACJ
+#undef STORE
+}
+
+typedef void (*tile_fn)(const tile_args *);
+#define DEF(N, M) \
+  static void tile_##N##_##M(const tile_args *t) { tile(t, N, M); }
+#define DEF3(N) DEF(N, 1) DEF(N, 2) DEF(N, 3)
+#define DEF4(N) DEF3(N) DEF(N, 4)
+#define DEF5(N) DEF4(N) DEF(N, 5)
+#define DEF6(N) DEF5(N) DEF(N, 6)
+DEF6(1) DEF6(2) DEF6(3) DEF5(4) DEF4(5) DEF4(6) DEF3(7) DEF3(8)
+#define ROW3(N) {tile_##N##_1, tile_##N##_2, tile_##N##_3, NULL, NULL, NULL}
+#define ROW4(N) {tile_##N##_1, tile_##N##_2, tile_##N##_3, tile_##N##_4, NULL, NULL}
+#define ROW5(N) {tile_##N##_1, tile_##N##_2, tile_##N##_3, tile_##N##_4, tile_##N##_5, NULL}
+#define ROW6(N) {tile_##N##_1, tile_##N##_2, tile_##N##_3, tile_##N##_4, tile_##N##_5, tile_##N##_6}
+static const tile_fn tiles[NR][MR_MAX] = {ROW6(1), ROW6(2), ROW6(3), ROW5(4), ROW4(5), ROW4(6), ROW3(7), ROW3(8)};
+static const int mr_of_nr[NR + 1] = {0, 6, 6, 6, 5, 4, 4, 3, 3};
+
+static void repack(const fv_conv_layout *L, const fv_conv2d_params *g, const void *xv, int iy, int32_t in_zp,
+                   uint8_t *slot) {
+  const int s = L->phases;
+  if (s > 2) {
+    fv_conv_repack_generic(L, g, xv, iy, in_zp, slot);
+    return;
+  }
+  const float *x = xv;
+  const size_t in_plane = (size_t)g->in_h * g->in_w;
+  const __m512i even = _mm512_setr_epi32(0, 2, 4, 6, 8, 10, 12, 14, 16, 18, 20, 22, 24, 26, 28, 30);
+  for (int ph = 0; ph < s; ph++) {
+    int q_lo, q_hi;
+    fv_conv_phase_range(g, L, ph, &q_lo, &q_hi);
+    const int ix0 = q_lo * s + ph - g->pad_left, n = q_hi - q_lo;
+    for (int ic = 0; ic < g->in_c; ic++) {
+      uint8_t *plane = slot + ((size_t)ph * L->groups + ic) * L->plane_bytes;
+      fv_conv_fill_edges(L, q_lo, q_hi, 0, plane);
+      if (n <= 0) continue;
+      const float *r = x + ic * in_plane + (size_t)iy * g->in_w + ix0;
+      float *dst = (float *)(void *)plane + q_lo;
+      if (s == 1) {
+        memcpy(dst, r, sizeof *dst * (size_t)n);
+        continue;
+      }
+      int i = 0;
+      for (; i + 16 <= n && ix0 + 2 * (i + 16) <= g->in_w; i += 16)
+        _mm512_storeu_ps(dst + i, _mm512_permutex2var_ps(_mm512_loadu_ps(r + 2 * i), even, _mm512_loadu_ps(r + 2 * i + 16)));
+      for (; i < n; i++) dst[i] = r[2 * i];
+    }
+  }
+}
+
+static void run(const fv_conv_layout *L, const fv_conv2d_params *g, const void *packed, const float *x, float *y,
+                int oy0, int oy1, void *scratch) {
+  const fv_conv_chan *ch = (const fv_conv_chan *)(const void *)((const uint8_t *)packed + L->chan_off);
+  const uint8_t *wb = (const uint8_t *)packed + L->w_off;
+  fv_conv_ring ring;
+  fv_conv_ring_init(&ring, L, scratch);
+  memset(ring.base, 0, L->slot_bytes);
+  const size_t plane = (size_t)g->out_h * g->out_w, block_stride = (size_t)L->ksteps * NR * 4;
+  const int nvec = (g->out_w + 15) / 16, mr_tile = mr_of_nr[g->out_c < NR ? g->out_c : NR];
+  const int fused = g->act.op == FV_UNARY_IDENTITY || g->act.op == FV_UNARY_RELU ||
+                    g->act.op == FV_UNARY_LEAKY_RELU || g->act.op == FV_UNARY_CLIP;
+  tile_args t = {.offs = ring.offs, .ksteps = L->ksteps, .plane = plane, .act = g->act};
+  for (int oy = oy0; oy < oy1; oy++) {
+    fv_conv_ring_row(&ring, L, g, x, oy, 0, repack);
+    for (int v0 = 0; v0 < nvec; v0 += mr_tile) {
+      const int mr = nvec - v0 < mr_tile ? nvec - v0 : mr_tile, ox0 = 16 * v0;
+      t.x = ring.base + (size_t)ox0 * 4;
+      t.valid = g->out_w - ox0;
+      for (int b = 0; b < L->blocks; b++) {
+        const int nr = g->out_c - b * NR < NR ? g->out_c - b * NR : NR;
+        t.w = (const float *)(const void *)(wb + block_stride * b);
+        t.bias = (const float *)(const void *)&ch[b * NR].bias;
+        t.y = y + plane * (b * NR) + (size_t)oy * g->out_w + ox0;
+        tiles[nr - 1][mr - 1](&t);
+      }
+    }
+    if (!fused)
+      for (int oc = 0; oc < g->out_c; oc++) {
+        float *row = y + plane * oc + (size_t)oy * g->out_w;
+        for (int ox = 0; ox < g->out_w; ox++) row[ox] = fv_unary_f32(g->act, row[ox]);
+      }
+  }
+}
+
+fv_conv2d_f32_run_fn fv_conv2d_f32_avx512_kernel(void) { return run; }
+
+#else
 fv_conv2d_f32_run_fn fv_conv2d_f32_avx512_kernel(void) { return NULL; }
+#endif

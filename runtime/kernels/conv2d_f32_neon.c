@@ -1,2 +1,156 @@
+/* f32 convolution, NEON (AArch64 and ARMv7): same summation order as
+ * fv_conv2d_f32_ref.
+ *
+ * Pixel-vectorized: input rows are repacked as [phase][ic][column] floats
+ * (zeros for padding); one k-step is one input channel at one tap in the
+ * reference's (ic, ky, kx) order, so each output is bias, then one
+ * multiply-add per tap in that order.  Weights are [oc/8][k-step][8] floats
+ * (channels zero-padded to 8), used by lane.  AArch64: 8 pixels x 8 channels,
+ * vfmaq_laneq_f32 (fused: within the bound of conv2d_s8.h).  ARMv7: 8 pixels
+ * x 4 channels, vmlaq_lane_f32 (multiply, round, add, round: the reference's
+ * arithmetic, equal to it except that ARMv7 NEON flushes subnormals to zero).
+ * Identity, ReLU, leaky ReLU and Clip are applied in registers as
+ * fv_unary_f32 does; other activations by fv_unary_f32 on the results. */
 #include "conv2d_s8.h"
+
+#if defined(__ARM_NEON)
+#include <arm_neon.h>
+#include <string.h>
+
+#define NR 8
+#define INLINE static inline __attribute__((always_inline))
+
+INLINE float32x4_t activate(float32x4_t r, const fv_activation *act) {
+  const float32x4_t zero = vdupq_n_f32(0.0f);
+  switch (act->op) {
+  case FV_UNARY_RELU: return vbslq_f32(vcgtq_f32(r, zero), r, zero);  /* NaN -> 0 */
+  case FV_UNARY_LEAKY_RELU: return vbslq_f32(vcgeq_f32(r, zero), r, vmulq_n_f32(r, act->alpha));
+  case FV_UNARY_CLIP: {
+    const float32x4_t a = vdupq_n_f32(act->alpha), b = vdupq_n_f32(act->beta);
+    return vbslq_f32(vcltq_f32(r, a), a, vbslq_f32(vcgtq_f32(r, b), b, r));
+  }
+  default: return r;
+  }
+}
+
+/* 8 pixels of one channel, up to n of them stored */
+INLINE void store8(float32x4_t r0, float32x4_t r1, const fv_activation *act, int fused, float *dst, int n) {
+  float tmp[8];
+  vst1q_f32(tmp, fused ? activate(r0, act) : r0);
+  vst1q_f32(tmp + 4, fused ? activate(r1, act) : r1);
+  if (!fused)
+    for (int i = 0; i < 8; i++) tmp[i] = fv_unary_f32(*act, tmp[i]);
+  memcpy(dst, tmp, sizeof *dst * (size_t)(n < 8 ? n : 8));
+}
+
+#if defined(__aarch64__)
+static void tile(const uint8_t *x, const int32_t *offs, int ksteps, const float *w, const fv_conv_chan *ch,
+                 const fv_activation *act, int fused, float *y, size_t plane, int n) {
+#define INIT(j)                                 \
+  float bias##j;                                \
+  memcpy(&bias##j, &ch[j].bias, sizeof bias##j); \
+  float32x4_t a##j##0 = vdupq_n_f32(bias##j), a##j##1 = a##j##0;
+  INIT(0) INIT(1) INIT(2) INIT(3) INIT(4) INIT(5) INIT(6) INIT(7)
+  for (int k = 0; k < ksteps; k++) {
+    const float *xk = (const float *)(const void *)(x + offs[k]);
+    const float32x4_t x0 = vld1q_f32(xk), x1 = vld1q_f32(xk + 4);
+    const float32x4_t w0 = vld1q_f32(w + 8 * k), w1 = vld1q_f32(w + 8 * k + 4);
+#define MAC(j, wv, l) a##j##0 = vfmaq_laneq_f32(a##j##0, x0, wv, l), a##j##1 = vfmaq_laneq_f32(a##j##1, x1, wv, l);
+    MAC(0, w0, 0) MAC(1, w0, 1) MAC(2, w0, 2) MAC(3, w0, 3) MAC(4, w1, 0) MAC(5, w1, 1) MAC(6, w1, 2) MAC(7, w1, 3)
+  }
+#define STORE(j) store8(a##j##0, a##j##1, act, fused, y + plane * j, n);
+  STORE(0) STORE(1) STORE(2) STORE(3) STORE(4) STORE(5) STORE(6) STORE(7)
+#undef INIT
+#undef MAC
+#undef STORE
+}
+#define TILE_NR 8
+#else
+static void tile(const uint8_t *x, const int32_t *offs, int ksteps, const float *w, const fv_conv_chan *ch,
+                 const fv_activation *act, int fused, float *y, size_t plane, int n) {
+#define INIT(j)                                 \
+  float bias##j;                                \
+  memcpy(&bias##j, &ch[j].bias, sizeof bias##j); \
+  float32x4_t a##j##0 = vdupq_n_f32(bias##j), a##j##1 = a##j##0;
+  INIT(0) INIT(1) INIT(2) INIT(3)
+  for (int k = 0; k < ksteps; k++) {
+    const float *xk = (const float *)(const void *)(x + offs[k]);
+    const float32x4_t x0 = vld1q_f32(xk), x1 = vld1q_f32(xk + 4);
+    const float32x2_t wl = vld1_f32(w + 8 * k), wh = vld1_f32(w + 8 * k + 2);
+#define MAC(j, wv, l) a##j##0 = vmlaq_lane_f32(a##j##0, x0, wv, l), a##j##1 = vmlaq_lane_f32(a##j##1, x1, wv, l);
+    MAC(0, wl, 0) MAC(1, wl, 1) MAC(2, wh, 0) MAC(3, wh, 1)
+  }
+#define STORE(j) store8(a##j##0, a##j##1, act, fused, y + plane * j, n);
+  STORE(0) STORE(1) STORE(2) STORE(3)
+#undef INIT
+#undef MAC
+#undef STORE
+}
+#define TILE_NR 4
+#endif
+
+static void repack(const fv_conv_layout *L, const fv_conv2d_params *g, const void *xv, int iy, int32_t in_zp,
+                   uint8_t *slot) {
+  const int s = L->phases;
+  if (s > 2) {
+    fv_conv_repack_generic(L, g, xv, iy, in_zp, slot);
+    return;
+  }
+  const float *x = xv;
+  const size_t in_plane = (size_t)g->in_h * g->in_w;
+  for (int ph = 0; ph < s; ph++) {
+    int q_lo, q_hi;
+    fv_conv_phase_range(g, L, ph, &q_lo, &q_hi);
+    const int ix0 = q_lo * s + ph - g->pad_left, n = q_hi - q_lo;
+    for (int ic = 0; ic < g->in_c; ic++) {
+      uint8_t *plane = slot + ((size_t)ph * L->groups + ic) * L->plane_bytes;
+      fv_conv_fill_edges(L, q_lo, q_hi, 0, plane);
+      if (n <= 0) continue;
+      const float *r = x + ic * in_plane + (size_t)iy * g->in_w + ix0;
+      float *dst = (float *)(void *)plane + q_lo;
+      if (s == 1) {
+        memcpy(dst, r, sizeof *dst * (size_t)n);
+        continue;
+      }
+      int i = 0;
+      for (; i + 4 <= n && ix0 + 2 * (i + 4) <= g->in_w; i += 4) vst1q_f32(dst + i, vld2q_f32(r + 2 * i).val[0]);
+      for (; i < n; i++) dst[i] = r[2 * i];
+    }
+  }
+}
+
+static void run(const fv_conv_layout *L, const fv_conv2d_params *g, const void *packed, const float *x, float *y,
+                int oy0, int oy1, void *scratch) {
+  const fv_conv_chan *ch = (const fv_conv_chan *)(const void *)((const uint8_t *)packed + L->chan_off);
+  const float *wb = (const float *)(const void *)((const uint8_t *)packed + L->w_off);
+  fv_conv_ring ring;
+  fv_conv_ring_init(&ring, L, scratch);
+  memset(ring.base, 0, L->slot_bytes);
+  const size_t plane = (size_t)g->out_h * g->out_w, block_stride = (size_t)L->ksteps * NR;
+  const int fused = g->act.op == FV_UNARY_IDENTITY || g->act.op == FV_UNARY_RELU ||
+                    g->act.op == FV_UNARY_LEAKY_RELU || g->act.op == FV_UNARY_CLIP;
+  float spill[TILE_NR * 8];
+  for (int oy = oy0; oy < oy1; oy++) {
+    fv_conv_ring_row(&ring, L, g, x, oy, 0, repack);
+    for (int ox0 = 0; ox0 < g->out_w; ox0 += 8) {
+      const int n = g->out_w - ox0 < 8 ? g->out_w - ox0 : 8;
+      for (int c0 = 0; c0 < g->out_c; c0 += TILE_NR) {
+        const int b = c0 / NR, half = c0 % NR;
+        float *dst = y + plane * c0 + (size_t)oy * g->out_w + ox0;
+        size_t dst_plane = plane;
+        if (c0 + TILE_NR > g->out_c) dst = spill, dst_plane = 8;
+        tile(ring.base + (size_t)ox0 * 4, ring.offs, L->ksteps, wb + block_stride * b + half, ch + c0, &g->act, fused,
+             dst, dst_plane, n);
+        if (dst == spill)
+          for (int j = 0; c0 + j < g->out_c; j++)
+            memcpy(y + plane * (c0 + j) + (size_t)oy * g->out_w + ox0, spill + 8 * j, sizeof *y * (size_t)n);
+      }
+    }
+  }
+}
+
+fv_conv2d_f32_run_fn fv_conv2d_f32_neon_kernel(void) { return run; }
+
+#else
 fv_conv2d_f32_run_fn fv_conv2d_f32_neon_kernel(void) { return NULL; }
+#endif

@@ -309,9 +309,9 @@ static double abs_sum(const fv_conv2d_params *g, const float *x, const float *w,
   return s;
 }
 
-static uint32_t max_ulp_f32[FV_CONV_ISA_COUNT];
-static double max_rel_f32[FV_CONV_ISA_COUNT];
-static size_t tested_float[FV_CONV_ISA_COUNT];
+static uint32_t max_ulp_f32[FV_CONV_ISA_COUNT];  /* over outputs with |ref| >= sum|terms| / 16 */
+static double max_rel_f32[FV_CONV_ISA_COUNT];    /* max |err| / ulp(sum|terms|) */
+static size_t tested_float[FV_CONV_ISA_COUNT], tested_f16[FV_CONV_ISA_COUNT];
 
 static int check_f32(const conv_case *c, fv_activation act) {
   fv_conv2d_params g;
@@ -351,10 +351,11 @@ static int check_f32(const conv_case *c, fv_activation act) {
       const double tol = isa == FV_ISA_REF ? 0.0 : (terms + 1) * 0x1p-24 * s * (act.op == FV_UNARY_TANH ? 2 : 1) + 1e-30;
       const int same = y[i] == want[i] || (isnan(y[i]) && isnan(want[i]));
       if (!same && !(err <= tol) && !bad++) first = i;
-      if (!isnan(y[i]) && !isnan(want[i])) {
+      if (!isnan(y[i]) && !isnan(want[i]) && s > 0) {
         const uint32_t u = ulp_diff(y[i], want[i]);
-        if (u > max_ulp_f32[isa] && err > 0) max_ulp_f32[isa] = u;
-        if (s > 0 && err / s > max_rel_f32[isa]) max_rel_f32[isa] = err / s;
+        if (fabs(want[i]) >= s / 16 && u > max_ulp_f32[isa]) max_ulp_f32[isa] = u;
+        const double ulp_s = ldexp(1.0, ilogb(s) - 23);
+        if (err / ulp_s > max_rel_f32[isa]) max_rel_f32[isa] = err / ulp_s;
       }
     }
     if (bad) {
@@ -415,7 +416,7 @@ static int check_f16(const conv_case *c, fv_activation act, float scale) {
               yh[first], wanth[first]);
       failures++;
     }
-    tested_float[isa]++;
+    tested_f16[isa]++;
     free(packed), free(scratch);
   }
   free(xh), free(wh), free(bh), free(yh), free(wanth), free(x), free(w), free(b), free(want);
@@ -439,9 +440,9 @@ static void test_f32_kernels(void **state) {
     for (size_t a = 0; a < COUNT(acts); a++) failures += check_f32(&float_cases[i], acts[a]);
   for (size_t k = 0; k < COUNT(f32_isas); k++)
     if (tested_float[f32_isas[k]])
-      printf("f32 %-8s %3zu runs: max %u ULP from fv_conv2d_f32_ref, max |err| / sum|terms| = %.3g (2^%.1f)\n",
-             fv_conv_isa_name(f32_isas[k]), tested_float[f32_isas[k]], max_ulp_f32[f32_isas[k]],
-             max_rel_f32[f32_isas[k]], max_rel_f32[f32_isas[k]] > 0 ? log2(max_rel_f32[f32_isas[k]]) : -INFINITY);
+      printf("f32 %-8s %3zu runs: max %u ULP of the output where |ref| >= sum|terms|/16; max |err| = %.2f ULP of "
+             "sum|terms|\n",
+             fv_conv_isa_name(f32_isas[k]), tested_float[f32_isas[k]], max_ulp_f32[f32_isas[k]], max_rel_f32[f32_isas[k]]);
   assert_int_equal(failures, 0);
 }
 
@@ -453,6 +454,9 @@ static void test_f16_kernels(void **state) {
   /* large values: sums past 65504 saturate */
   failures += check_f16(&float_cases[2], acts[0], 8000.0f);
   failures += check_f16(&float_cases[3], acts[2], 30000.0f);
+  for (fv_conv_isa isa = FV_ISA_REF; isa < FV_CONV_ISA_COUNT; isa++)
+    if (fv_conv2d_f16_isa_available(isa))
+      printf("f16 %-8s %3zu runs bit-exact (zero signs aside)\n", fv_conv_isa_name(isa), tested_f16[isa]);
   assert_int_equal(failures, 0);
 }
 
