@@ -18,6 +18,9 @@
 
 #define NR 8
 #define MR_MAX 6
+/* Software prefetch, bytes past the tile's last vector (a tile reads k_h rows
+ * x in_c planes at once: more streams than the hardware prefetcher follows). */
+#define PF_DIST 64
 #define INLINE static inline __attribute__((always_inline))
 
 typedef struct tile_args {
@@ -75,6 +78,7 @@ INLINE void tile(const tile_args *t, const int nr, const int mr) {
     const float *xk = (const float *)(const void *)(t->x + t->offs[k]);
 #define LOADX(v) const __m512 x##v = (v) < mr ? _mm512_loadu_ps(xk + 16 * (v)) : zero;
     LOADX(0) LOADX(1) LOADX(2) LOADX(3) LOADX(4) LOADX(5)
+    _mm_prefetch((const char *)(xk + 16 * mr) + PF_DIST, _MM_HINT_T0);
 #define MAC(v, j) if (LIVE(v, j)) fma_bcast(&a##v##j, x##v, w + (j));
 #define MACJ(j) if ((j) < nr) { V6(MAC, j) }
     MACJ(0) MACJ(1) MACJ(2) MACJ(3) MACJ(4) MACJ(5) MACJ(6) MACJ(7)
@@ -150,18 +154,19 @@ static void run(const fv_conv_layout *L, const fv_conv2d_params *g, const void *
   tile_args t = {.offs = ring.offs, .ksteps = L->ksteps, .plane = plane, .act = g->act};
   for (int oy = oy0; oy < oy1; oy++) {
     fv_conv_ring_row(&ring, L, g, x, oy, 0, repack);
-    for (int v0 = 0; v0 < nvec; v0 += mr_tile) {
-      const int mr = nvec - v0 < mr_tile ? nvec - v0 : mr_tile, ox0 = 16 * v0;
-      t.x = ring.base + (size_t)ox0 * 4;
-      t.valid = g->out_w - ox0;
-      for (int b = 0; b < L->blocks; b++) {
+    /* block-major: a block's weights (k-steps x 8 floats, 12 KiB at 43 -> 43)
+     * stay in L1 while the tiles sweep the row; the ring row streams from L2 */
+    for (int b = 0; b < L->blocks; b++)
+      for (int v0 = 0; v0 < nvec; v0 += mr_tile) {
+        const int mr = nvec - v0 < mr_tile ? nvec - v0 : mr_tile, ox0 = 16 * v0;
+        t.x = ring.base + (size_t)ox0 * 4;
+        t.valid = g->out_w - ox0;
         const int nr = g->out_c - b * NR < NR ? g->out_c - b * NR : NR;
         t.w = (const float *)(const void *)(wb + block_stride * b);
         t.bias = (const float *)(const void *)&ch[b * NR].bias;
         t.y = y + plane * (b * NR) + (size_t)oy * g->out_w + ox0;
         tiles[nr - 1][mr - 1](&t);
       }
-    }
     if (!fused)
       for (int oc = 0; oc < g->out_c; oc++) {
         float *row = y + plane * oc + (size_t)oy * g->out_w;

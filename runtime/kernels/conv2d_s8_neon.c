@@ -151,9 +151,10 @@ static void run(const fv_conv_layout *L, const fv_conv2d_s8_params *p, const voi
   int8_t spill[TILE_NR * 8];  /* stores of padded channels land here */
   for (int oy = oy0; oy < oy1; oy++) {
     fv_conv_ring_row(&ring, L, g, x, oy, h->in_zp, repack);
-    for (int ox0 = 0; ox0 < g->out_w; ox0 += 8) {
-      const int n = g->out_w - ox0;
-      for (int c0 = 0; c0 < g->out_c; c0 += TILE_NR) {
+    /* block-major: a block's weights stay in L1 while its tiles sweep the row */
+    for (int c0 = 0; c0 < g->out_c; c0 += TILE_NR) {
+      for (int ox0 = 0; ox0 < g->out_w; ox0 += 8) {
+        const int n = g->out_w - ox0;
         const int b = c0 / NR, half = c0 % NR;
         int8_t *dst = y + plane * c0 + (size_t)oy * g->out_w + ox0;
         size_t dst_plane = plane;
