@@ -9,6 +9,7 @@
 #include <string.h>
 #include <sys/stat.h>
 
+#include "../runtime/kernels/conv2d_s8.h"
 #include "embedded.h"
 #include "fovea/fp16.h"
 #include "emit.h"
@@ -21,23 +22,33 @@ typedef struct emitter {
   const fv_emit_opts *o;
   FILE *c, *w, *h;             /* model.c, weights.c, weights.h */
   unsigned used;               /* kernel families called (bits of enum family) */
+  fv_conv_isa s8_isa;          /* the optimized int8 convolution the board runs */
+  size_t scratch;              /* bytes of kernel scratch after the planned arena */
 } emitter;
 
 enum family {
   K_CONV_F32 = 1 << 0, K_CONV_S8 = 1 << 1, K_POOL_F32 = 1 << 2, K_POOL_S8 = 1 << 3, K_RESIZE = 1 << 4,
   K_SHUFFLE = 1 << 5, K_COPY = 1 << 6, K_BINARY_F32 = 1 << 7, K_UNARY_F32 = 1 << 8, K_ELTWISE_S8 = 1 << 9,
-  K_QUANTIZE = 1 << 10, K_FP16 = 1 << 11,
+  K_QUANTIZE = 1 << 10, K_FP16 = 1 << 11, K_CONV_S8_FAST = 1 << 12,
 };
 
 static const struct { unsigned family; const char *file; } family_files[] = {
     {K_CONV_F32, "runtime/kernels/conv2d_f32_ref.c"}, {K_CONV_F32, "runtime/kernels/conv_geometry.h"},
-    {K_CONV_F32, "runtime/kernels/unary_f32_ref.c"},  {K_CONV_S8, "runtime/kernels/conv2d_s8_ref.c"},
+    {K_CONV_F32, "runtime/kernels/unary_f32_ref.c"},  {K_CONV_F32, "runtime/fp16.c"},  {K_CONV_S8, "runtime/kernels/conv2d_s8_ref.c"},
     {K_CONV_S8, "runtime/kernels/conv_geometry.h"},   {K_POOL_F32, "runtime/kernels/pool2d_f32_ref.c"},
     {K_POOL_S8, "runtime/kernels/pool2d_s8_ref.c"},   {K_RESIZE, "runtime/kernels/resize_f32_ref.c"},
     {K_SHUFFLE, "runtime/kernels/shuffle_ref.c"},     {K_COPY, "runtime/kernels/copy_ref.c"},
     {K_BINARY_F32, "runtime/kernels/binary_f32_ref.c"}, {K_UNARY_F32, "runtime/kernels/unary_f32_ref.c"},
     {K_ELTWISE_S8, "runtime/kernels/eltwise_s8_ref.c"}, {K_QUANTIZE, "runtime/kernels/quantize_ref.c"},
     {K_FP16, "runtime/fp16.c"},
+    /* the dispatcher references every variant; each compiles to nothing off its ISA */
+    {K_CONV_S8_FAST, "runtime/kernels/conv2d_s8.h"}, {K_CONV_S8_FAST, "runtime/kernels/conv2d_s8_pack.c"},
+    {K_CONV_S8_FAST, "runtime/kernels/conv2d_s8_ref.c"}, {K_CONV_S8_FAST, "runtime/kernels/conv_geometry.h"},
+    {K_CONV_S8_FAST, "runtime/kernels/conv2d_s8_avx2.c"}, {K_CONV_S8_FAST, "runtime/kernels/conv2d_s8_avx512vnni.c"},
+    {K_CONV_S8_FAST, "runtime/kernels/conv2d_s8_neon.c"}, {K_CONV_S8_FAST, "runtime/kernels/conv2d_s8_neondot.c"},
+    {K_CONV_S8_FAST, "runtime/kernels/conv2d_f32_ref.c"}, {K_CONV_S8_FAST, "runtime/kernels/conv2d_f32_avx512.c"},
+    {K_CONV_S8_FAST, "runtime/kernels/conv2d_f32_neon.c"}, {K_CONV_S8_FAST, "runtime/kernels/conv2d_f16_neonfp16.c"},
+    {K_CONV_S8_FAST, "runtime/kernels/unary_f32_ref.c"}, {K_CONV_S8_FAST, "runtime/fp16.c"},
 };
 
 static const char *const always_files[] = {
@@ -117,24 +128,36 @@ static void shape_text(const fv_graph *g, int t, char *out, size_t size) {
 
 /* --- weights.c -------------------------------------------------------------------- */
 
-typedef enum { A_F32, A_S8, A_S32, A_RQ } array_kind;
+typedef enum { A_F32, A_S8, A_S32, A_RQ, A_U8 } array_kind;
 
 static void emit_array(emitter *e, const char *name, array_kind k, const void *data, int64_t n) {
-  static const char *const types[] = {"float", "int8_t", "int32_t", "fv_requant"};
+  static const char *const types[] = {"float", "int8_t", "int32_t", "fv_requant", "uint8_t"};
   fprintf(e->w, "\nconst %s %s[%lld] FV_ALIGNED = {", types[k], name, (long long)(n ? n : 1));
   for (int64_t i = 0; i < n; i++) {
-    if (i % (k == A_RQ ? 4 : 12) == 0) fputs("\n  ", e->w);
+    if (i % (k == A_RQ ? 4 : k == A_U8 ? 24 : 12) == 0) fputs("\n  ", e->w);
     switch (k) {
     case A_F32: print_float(e->w, ((const float *)data)[i]); break;
     case A_S8: fprintf(e->w, "%d", ((const int8_t *)data)[i]); break;
     case A_S32: fprintf(e->w, "%d", ((const int32_t *)data)[i]); break;
     case A_RQ: fprintf(e->w, "{%d, %d}", ((const fv_requant *)data)[i].m, ((const fv_requant *)data)[i].n); break;
+    case A_U8: fprintf(e->w, "%u", ((const uint8_t *)data)[i]); break;
     }
     fputs(i + 1 < n ? ", " : "", e->w);
   }
   if (!n) fputs("0", e->w);
   fputs("\n};\n", e->w);
   fprintf(e->h, "extern const %s %s[%lld];\n", types[k], name, (long long)(n ? n : 1));
+}
+
+static void s8_conv_params(const fv_graph *g, const fv_node *n, fv_conv2d_s8_params *p) {
+  const fv_tensor *x = &g->tensors[n->inputs[0]], *y = &g->tensors[n->outputs[0]];
+  *p = (fv_conv2d_s8_params){
+      .geom = {.in_c = (int)x->dims[1], .in_h = (int)x->dims[2], .in_w = (int)x->dims[3], .out_c = (int)y->dims[1],
+               .out_h = (int)y->dims[2], .out_w = (int)y->dims[3], .k_h = n->attrs.kernel[0], .k_w = n->attrs.kernel[1],
+               .stride_h = n->attrs.stride[0], .stride_w = n->attrs.stride[1], .pad_top = n->attrs.pads[0],
+               .pad_left = n->attrs.pads[1], .dil_h = n->attrs.dilation[0], .dil_w = n->attrs.dilation[1], .act = n->act},
+      .in_zp = x->q.zero_point, .out_zp = y->q.zero_point, .out_min = n->s8->out_min, .out_max = n->s8->out_max,
+      .bias = n->s8->bias, .rq_pos = n->s8->rq_pos, .rq_neg = n->s8->rq_neg};
 }
 
 /* Constant operands as the node reads them, named t<index>_const (node-specific
@@ -147,6 +170,19 @@ static void emit_constants(emitter *e, int ni, char *emitted) {
   if (n->op == FV_OP_CONVERT) return;
   if (n->precision == FV_STORE_S8 && s) {
     int64_t oc = n->op == FV_OP_CONV ? g->tensors[n->outputs[0]].dims[1] : 0;
+    if (n->op == FV_OP_CONV && e->s8_isa != FV_ISA_REF) {  /* weights packed for the board's kernel */
+      fv_conv2d_s8_params p;
+      s8_conv_params(g, n, &p);
+      size_t size = fv_conv2d_s8_packed_size(e->s8_isa, &p.geom);
+      void *blob = size ? aligned_alloc(FV_CONV_ALIGN, (size + FV_CONV_ALIGN - 1) / FV_CONV_ALIGN * FV_CONV_ALIGN) : NULL;
+      if (blob && !fv_conv2d_s8_pack(e->s8_isa, &p, s->weights, blob)) {
+        snprintf(name, sizeof name, "n%d_packed", ni);
+        emit_array(e, name, A_U8, blob, (int64_t)size);
+        size_t scratch = fv_conv2d_s8_scratch_size(e->s8_isa, &p.geom, p.geom.out_h);
+        if (scratch > e->scratch) e->scratch = scratch;
+      }
+      free(blob);
+    }
     if (n->op == FV_OP_CONV) {
       snprintf(name, sizeof name, "n%d_w", ni);
       emit_array(e, name, A_S8, s->weights, fv_tensor_count(&g->tensors[n->inputs[1]]));
@@ -221,6 +257,22 @@ static void conv_geom(FILE *f, const fv_graph *g, const fv_node *n) {
   fputs("}}", f);
 }
 
+static const char *isa_enum(fv_conv_isa isa) {
+  switch (isa) {
+  case FV_ISA_AVX2: return "FV_ISA_AVX2";
+  case FV_ISA_AVX512VNNI: return "FV_ISA_AVX512VNNI";
+  case FV_ISA_NEON: return "FV_ISA_NEON";
+  case FV_ISA_NEONDOT: return "FV_ISA_NEONDOT";
+  default: return "FV_ISA_REF";
+  }
+}
+
+/* The int8 convolution variant a board runs (the host: the best this CPU has). */
+static fv_conv_isa board_s8_isa(const fv_board *b) {
+  if (!b || !strcmp(b->arch, "x86_64")) return fv_conv2d_s8_best_isa();
+  return b->dotprod ? FV_ISA_NEONDOT : FV_ISA_NEON;
+}
+
 static const char *binary_name(fv_op op) {
   switch (op) {
   case FV_OP_SUB: return "FV_BINARY_SUB";
@@ -268,8 +320,14 @@ static fv_status emit_node(emitter *e, int ni, fv_error *err) {
       conv_geom(c, g, n);
       fprintf(c, ", %d, %d, %d, %d, n%d_bias, n%d_rq, n%d_rq%s};\n", xt->q.zero_point, yt->q.zero_point, n->s8->out_min,
               n->s8->out_max, ni, ni, ni, n->s8->rq_neg != n->s8->rq_pos ? "_neg" : "");
-      fprintf(c, "    fv_conv2d_s8_ref(&p, %s, n%d_w, %s);\n", x, ni, y);
-      e->used |= K_CONV_S8;
+      if (e->s8_isa != FV_ISA_REF) {
+        fprintf(c, "    fv_conv2d_s8_run(%s, &p, n%d_packed, %s, %s, 0, %d, A + MODEL_SCRATCH_OFFSET);\n",
+                isa_enum(e->s8_isa), ni, x, y, (int)yd[2]);
+        e->used |= K_CONV_S8_FAST;
+      } else {
+        fprintf(c, "    fv_conv2d_s8_ref(&p, %s, n%d_w, %s);\n", x, ni, y);
+        e->used |= K_CONV_S8;
+      }
     } else {
       char bias[160] = "NULL", w[160];
       if (n->num_inputs > 2 && n->inputs[2] >= 0) buf_expr(e, n->inputs[2], bias, sizeof bias);
@@ -531,7 +589,7 @@ fv_status fv_emit(const fv_graph *g, const fv_mem_plan *plan, const fv_emit_opts
   fv_status st = make_dirs(dir, err);
   if (st) return st;
   FILE *body = tmpfile();  /* the layer calls, written before the header that precedes them */
-  emitter e = {g, plan, o, tmpfile(), tmpfile(), tmpfile(), 0};
+  emitter e = {g, plan, o, tmpfile(), tmpfile(), tmpfile(), 0, board_s8_isa(o->board), 0};
   char *emitted = calloc((size_t)g->num_tensors + 1, 1);
   int *ins = malloc(sizeof(int) * (size_t)(g->num_inputs + 1)), *outs = malloc(sizeof(int) * (size_t)(g->num_outputs + 1));
   if (!e.c || !e.w || !e.h || !body || !emitted || !ins || !outs) {
@@ -558,8 +616,11 @@ fv_status fv_emit(const fv_graph *g, const fv_mem_plan *plan, const fv_emit_opts
           (long long)plan->arena_size, (long long)plan->lower_bound,
           plan->lower_bound ? (double)plan->arena_size / (double)plan->lower_bound : 1.0, (long long)plan->state_size,
           plan->num_steps);
-  fputs("#include <math.h>\n#include <stdint.h>\n#include <string.h>\n\n#include \"fovea/fp16.h\"\n#include \"fovea/kernels.h\"\n"
-        "#include \"model.h\"\n#include \"weights.h\"\n\n", c);
+  fprintf(c, "#include <math.h>\n#include <stdint.h>\n#include <string.h>\n\n#include \"fovea/fp16.h\"\n#include \"fovea/kernels.h\"\n"
+          "%s#include \"model.h\"\n#include \"weights.h\"\n\n", e.used & K_CONV_S8_FAST ? "#include \"conv2d_s8.h\"\n" : "");
+  int64_t scratch_off = (plan->arena_size + FV_PLAN_ALIGN - 1) / FV_PLAN_ALIGN * FV_PLAN_ALIGN;
+  fprintf(c, "/* Convolution scratch (%zu bytes, %s kernels) after the planned buffers. */\n#define MODEL_SCRATCH_OFFSET %lld\n\n",
+          e.scratch, fv_conv_isa_name(e.s8_isa), (long long)scratch_off);
   fputs("/* Arena and state offsets: one per tensor, from the memory plan. */\n", c);
   for (int t = 0; t < g->num_tensors; t++) {
     int b = plan->tensor_buf[t];
@@ -682,7 +743,8 @@ fv_status fv_emit(const fv_graph *g, const fv_mem_plan *plan, const fv_emit_opts
                        "#include \"fovea/model.h\"\n\n/* Bytes the caller provides (aligned to %d): scratch arena, reused every\n"
                        " * frame, and the recurrent state, kept across frames. */\n#define MODEL_ARENA_SIZE %lld\n"
                        "#define MODEL_STATE_SIZE %lld\n#define MODEL_ALIGN %d\n\nextern const fv_model fv_compiled_model;\n\n#endif\n",
-                       o->model_name, o->source, FV_PLAN_ALIGN, (long long)(plan->arena_size ? plan->arena_size : 1),
+                       o->model_name, o->source, FV_PLAN_ALIGN,
+                       (long long)((plan->arena_size + FV_PLAN_ALIGN - 1) / FV_PLAN_ALIGN * FV_PLAN_ALIGN + (int64_t)e.scratch + 1),
                        (long long)(plan->state_size ? plan->state_size : 1), FV_PLAN_ALIGN);
     st = write_text(dir, "model.h", h, (size_t)len, err);
   }
