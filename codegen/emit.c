@@ -321,8 +321,7 @@ static fv_status emit_node(emitter *e, int ni, fv_error *err) {
       fprintf(c, ", %d, %d, %d, %d, n%d_bias, n%d_rq, n%d_rq%s};\n", xt->q.zero_point, yt->q.zero_point, n->s8->out_min,
               n->s8->out_max, ni, ni, ni, n->s8->rq_neg != n->s8->rq_pos ? "_neg" : "");
       if (e->s8_isa != FV_ISA_REF) {
-        fprintf(c, "    fv_conv2d_s8_run(%s, &p, n%d_packed, %s, %s, 0, %d, A + MODEL_SCRATCH_OFFSET);\n",
-                isa_enum(e->s8_isa), ni, x, y, (int)yd[2]);
+        fprintf(c, "    run_conv_s8(ctx, %s, &p, n%d_packed, %s, %s, %d);\n", isa_enum(e->s8_isa), ni, x, y, (int)yd[2]);
         e->used |= K_CONV_S8_FAST;
       } else {
         fprintf(c, "    fv_conv2d_s8_ref(&p, %s, n%d_w, %s);\n", x, ni, y);
@@ -619,8 +618,8 @@ fv_status fv_emit(const fv_graph *g, const fv_mem_plan *plan, const fv_emit_opts
   fprintf(c, "#include <math.h>\n#include <stdint.h>\n#include <string.h>\n\n#include \"fovea/fp16.h\"\n#include \"fovea/kernels.h\"\n"
           "%s#include \"model.h\"\n#include \"weights.h\"\n\n", e.used & K_CONV_S8_FAST ? "#include \"conv2d_s8.h\"\n" : "");
   int64_t scratch_off = (plan->arena_size + FV_PLAN_ALIGN - 1) / FV_PLAN_ALIGN * FV_PLAN_ALIGN;
-  fprintf(c, "/* Convolution scratch (%zu bytes, %s kernels) after the planned buffers. */\n#define MODEL_SCRATCH_OFFSET %lld\n\n",
-          e.scratch, fv_conv_isa_name(e.s8_isa), (long long)scratch_off);
+  fprintf(c, "/* Convolution scratch (%s kernels), one slot per thread, after the planned buffers. */\n"
+             "#define MODEL_SCRATCH_OFFSET %lld\n\n", fv_conv_isa_name(e.s8_isa), (long long)scratch_off);
   fputs("/* Arena and state offsets: one per tensor, from the memory plan. */\n", c);
   for (int t = 0; t < g->num_tensors; t++) {
     int b = plan->tensor_buf[t];
@@ -650,7 +649,28 @@ fv_status fv_emit(const fv_graph *g, const fv_mem_plan *plan, const fv_emit_opts
     fprintf(c, "  {\"%s\", \"%s\", %lldLL},\n", nd->name, fv_op_name(nd->op), (long long)nd->macs);
   }
   fputs("};\n\n", c);
-  fputs("typedef struct model_context {\n  unsigned char *arena, *state;\n} model_context;\n\n", c);
+  fputs("/* FV_THREADS > 1: convolutions split their output rows over a static pool\n"
+        " * created by init; each worker has its own scratch.  FV_THREADS 1 needs no pthreads. */\n"
+        "#if FV_THREADS > 1\n#include <pthread.h>\n"
+        "typedef struct fv_pool {\n  pthread_t threads[FV_THREADS - 1];\n  pthread_barrier_t start, done;\n"
+        "  void (*job)(void *arg, int worker);\n  void *arg;\n} fv_pool;\n#endif\n\n", c);
+  fputs("typedef struct model_context {\n  unsigned char *arena, *state;\n#if FV_THREADS > 1\n  fv_pool pool;\n"
+        "  struct worker { struct model_context *ctx; int index; } workers[FV_THREADS - 1];\n#endif\n} model_context;\n\n", c);
+  if (e.used & K_CONV_S8_FAST) {
+    fputs("typedef struct conv_job {\n  fv_conv_isa isa;\n  const fv_conv2d_s8_params *p;\n  const void *packed;\n"
+          "  const int8_t *x;\n  int8_t *y;\n  int rows;\n  unsigned char *scratch;\n} conv_job;\n\n"
+          "static void conv_rows(void *arg, int worker) {\n  const conv_job *j = arg;\n"
+          "  int r0 = j->rows * worker / FV_THREADS, r1 = j->rows * (worker + 1) / FV_THREADS;\n"
+          "  fv_conv2d_s8_run(j->isa, j->p, j->packed, j->x, j->y, r0, r1, j->scratch + (size_t)worker * MODEL_SCRATCH_BYTES);\n}\n\n"
+          "static void run_conv_s8(model_context *ctx, fv_conv_isa isa, const fv_conv2d_s8_params *p, const void *packed,\n"
+          "                        const int8_t *x, int8_t *y, int rows) {\n"
+          "  conv_job j = {isa, p, packed, x, y, rows, ctx->arena + MODEL_SCRATCH_OFFSET};\n"
+          "#if FV_THREADS > 1\n  ctx->pool.job = conv_rows;\n  ctx->pool.arg = &j;\n  pthread_barrier_wait(&ctx->pool.start);\n"
+          "  conv_rows(&j, 0);\n  pthread_barrier_wait(&ctx->pool.done);\n#else\n  conv_rows(&j, 0);\n#endif\n}\n\n", c);
+  }
+  fputs("#if FV_THREADS > 1\nstatic void *worker_main(void *arg) {\n  struct worker *w = arg;\n  fv_pool *pool = &w->ctx->pool;\n"
+        "  for (;;) {\n    pthread_barrier_wait(&pool->start);\n    pool->job(pool->arg, w->index);\n"
+        "    pthread_barrier_wait(&pool->done);\n  }\n  return NULL;\n}\n#endif\n\n", c);
   fputs("static void model_reset(void *context) {\n  unsigned char *S = ((model_context *)context)->state;\n", c);
   for (int i = 0; i < g->num_states; i++) {
     int t = g->states[i].input;
@@ -664,7 +684,12 @@ fv_status fv_emit(const fv_graph *g, const fv_mem_plan *plan, const fv_emit_opts
   }
   fputs("  (void)S;\n}\n\n", c);
   fputs("static int model_init(void *context, void *arena, void *state) {\n  model_context *ctx = context;\n"
-        "  ctx->arena = arena;\n  ctx->state = state;\n  model_reset(ctx);\n  return 0;\n}\n\n", c);
+        "  ctx->arena = arena;\n  ctx->state = state;\n  model_reset(ctx);\n"
+        "#if FV_THREADS > 1\n  if (pthread_barrier_init(&ctx->pool.start, NULL, FV_THREADS) ||\n"
+        "      pthread_barrier_init(&ctx->pool.done, NULL, FV_THREADS))\n    return -1;\n"
+        "  for (int i = 0; i < FV_THREADS - 1; i++) {\n    ctx->workers[i].ctx = ctx;\n    ctx->workers[i].index = i + 1;\n"
+        "    if (pthread_create(&ctx->pool.threads[i], NULL, worker_main, &ctx->workers[i])) return -1;\n  }\n#endif\n"
+        "  return 0;\n}\n\n", c);
   fputs("#ifdef FV_ARENA_POISON\n/* Bytes of each arena buffer whose last step is `step`. */\nvoid fv_arena_poison(unsigned char *arena, int step) {\n  switch (step) {\n", c);
   for (int s = 0; s < plan->num_steps; s++) {
     int any = 0;
@@ -740,11 +765,13 @@ fv_status fv_emit(const fv_graph *g, const fv_mem_plan *plan, const fv_emit_opts
     char h[2048];
     int len = snprintf(h, sizeof h,
                        "/* %s: generated by fovea compile from %s -- do not edit. */\n#ifndef MODEL_H\n#define MODEL_H\n\n"
-                       "#include \"fovea/model.h\"\n\n/* Bytes the caller provides (aligned to %d): scratch arena, reused every\n"
-                       " * frame, and the recurrent state, kept across frames. */\n#define MODEL_ARENA_SIZE %lld\n"
+                       "#include \"fovea/model.h\"\n\n#ifndef FV_THREADS\n#define FV_THREADS 1\n#endif\n\n"
+                       "/* Bytes the caller provides (aligned to %d): scratch arena, reused every\n"
+                       " * frame, and the recurrent state, kept across frames. */\n"
+                       "#define MODEL_SCRATCH_BYTES %zu\n#define MODEL_ARENA_SIZE (%lldLL + FV_THREADS * MODEL_SCRATCH_BYTES)\n"
                        "#define MODEL_STATE_SIZE %lld\n#define MODEL_ALIGN %d\n\nextern const fv_model fv_compiled_model;\n\n#endif\n",
-                       o->model_name, o->source, FV_PLAN_ALIGN,
-                       (long long)((plan->arena_size + FV_PLAN_ALIGN - 1) / FV_PLAN_ALIGN * FV_PLAN_ALIGN + (int64_t)e.scratch + 1),
+                       o->model_name, o->source, FV_PLAN_ALIGN, (e.scratch + FV_PLAN_ALIGN - 1) / FV_PLAN_ALIGN * FV_PLAN_ALIGN,
+                       (long long)((plan->arena_size + FV_PLAN_ALIGN - 1) / FV_PLAN_ALIGN * FV_PLAN_ALIGN + 1),
                        (long long)(plan->state_size ? plan->state_size : 1), FV_PLAN_ALIGN);
     st = write_text(dir, "model.h", h, (size_t)len, err);
   }
@@ -753,7 +780,7 @@ fv_status fv_emit(const fv_graph *g, const fv_mem_plan *plan, const fv_emit_opts
     if (e.used & family_files[i].family) st = copy_embedded(dir, family_files[i].file, err);
   if (!st) st = copy_embedded(dir, "codegen/templates/model_run.c", err);
   if (!st) {
-    char mk[3072];
+    char mk[4096];
     int len = snprintf(mk, sizeof mk,
                        "# %s: generated by fovea compile -- builds with the board's flags; honours CROSS_COMPILE.\n"
                        "CROSS_COMPILE ?=\nCC := $(CROSS_COMPILE)gcc\nAR := $(CROSS_COMPILE)ar\n"
@@ -766,9 +793,11 @@ fv_status fv_emit(const fv_graph *g, const fv_mem_plan *plan, const fv_emit_opts
                        "\t$(CC) $(CFLAGS) $(LDFLAGS) $^ -lm -o $@\n\n"
                        "model_run_poison: fovea/templates/model_run.c fovea/platform/npy_frame.c fovea/platform/plat_error.c $(SRC)\n"
                        "\t$(CC) $(CFLAGS) -DFV_ARENA_POISON $(LDFLAGS) $^ -lm -o $@\n\n"
+                       "THREADS ?= 2\nmodel_run_mt: fovea/templates/model_run.c fovea/platform/npy_frame.c fovea/platform/plat_error.c $(SRC)\n"
+                       "\t$(CC) $(CFLAGS) -DFV_THREADS=$(THREADS) -pthread $(LDFLAGS) $^ -lm -o $@\n\n"
                        "model_run_profile: fovea/templates/model_run.c fovea/platform/npy_frame.c fovea/platform/plat_error.c $(SRC)\n"
                        "\t$(CC) $(CFLAGS) -DFV_PROFILE $(LDFLAGS) $^ -lm -o $@\n\n"
-                       "clean:\n\trm -f $(OBJ) libmodel.a model_run model_run_poison model_run_profile\n",
+                       "clean:\n\trm -f $(OBJ) libmodel.a model_run model_run_poison model_run_profile model_run_mt\n",
                        o->model_name, o->board_cflags ? o->board_cflags : "");
     st = write_text(dir, "Makefile", mk, (size_t)len, err);
   }

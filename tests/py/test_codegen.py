@@ -1,7 +1,8 @@
 """The code generator's gate: generated int8 code equals the integer reference
 (`fovea run --precision int8`) bit for bit, on every zoo model and on random
 models (channel counts off the SIMD widths, odd sizes), natively and under qemu
-(cortex-a76 with dotprod, cortex-a53 without, armv7), across recurrent frames;
+(cortex-a76 with dotprod, cortex-a53 without, armv7), with 1 and 3 threads,
+across recurrent frames;
 fp32 and fp16 generated code against their references (tolerance stated per
 test); the arena poisoned between layers changes nothing."""
 import glob
@@ -127,6 +128,12 @@ def check_int8(model, frames_dir, tmp, h, w, boards):
         out = os.path.join(tmp, f"out_{board}")
         run_generated(d, os.path.join(frames_dir, "*"), out, qemu)
         assert_same_outputs(out, ref, f"{os.path.basename(model)} int8 on {board}")
+        if board == "host":  # rows split over 3 threads: the same bits
+            build(d, target="model_run_mt")
+            sh(["make", "-s", "-C", d, "THREADS=3", "-B", "model_run_mt"])
+            out_mt = os.path.join(tmp, "out_mt")
+            run_generated(d, os.path.join(frames_dir, "*"), out_mt, binary="model_run_mt")
+            assert_same_outputs(out_mt, ref, f"{os.path.basename(model)} int8 with 3 threads")
     return q, ref
 
 
