@@ -23,13 +23,14 @@ typedef struct emitter {
   FILE *c, *w, *h;             /* model.c, weights.c, weights.h */
   unsigned used;               /* kernel families called (bits of enum family) */
   fv_conv_isa s8_isa;          /* the optimized int8 convolution the board runs */
+  fv_conv_isa f32_isa;         /* and the fp32 one (FV_ISA_REF: the reference kernel) */
   size_t scratch;              /* bytes of kernel scratch after the planned arena */
 } emitter;
 
 enum family {
   K_CONV_F32 = 1 << 0, K_CONV_S8 = 1 << 1, K_POOL_F32 = 1 << 2, K_POOL_S8 = 1 << 3, K_RESIZE = 1 << 4,
   K_SHUFFLE = 1 << 5, K_COPY = 1 << 6, K_BINARY_F32 = 1 << 7, K_UNARY_F32 = 1 << 8, K_ELTWISE_S8 = 1 << 9,
-  K_QUANTIZE = 1 << 10, K_FP16 = 1 << 11, K_CONV_S8_FAST = 1 << 12,
+  K_QUANTIZE = 1 << 10, K_FP16 = 1 << 11, K_CONV_S8_FAST = 1 << 12, K_CONV_F32_FAST = 1 << 13,
 };
 
 static const struct { unsigned family; const char *file; } family_files[] = {
@@ -49,6 +50,13 @@ static const struct { unsigned family; const char *file; } family_files[] = {
     {K_CONV_S8_FAST, "runtime/kernels/conv2d_f32_ref.c"}, {K_CONV_S8_FAST, "runtime/kernels/conv2d_f32_avx512.c"},
     {K_CONV_S8_FAST, "runtime/kernels/conv2d_f32_neon.c"}, {K_CONV_S8_FAST, "runtime/kernels/conv2d_f16_neonfp16.c"},
     {K_CONV_S8_FAST, "runtime/kernels/unary_f32_ref.c"}, {K_CONV_S8_FAST, "runtime/fp16.c"},
+    {K_CONV_F32_FAST, "runtime/kernels/conv2d_s8.h"}, {K_CONV_F32_FAST, "runtime/kernels/conv2d_s8_pack.c"},
+    {K_CONV_F32_FAST, "runtime/kernels/conv2d_s8_ref.c"}, {K_CONV_F32_FAST, "runtime/kernels/conv_geometry.h"},
+    {K_CONV_F32_FAST, "runtime/kernels/conv2d_s8_avx2.c"}, {K_CONV_F32_FAST, "runtime/kernels/conv2d_s8_avx512vnni.c"},
+    {K_CONV_F32_FAST, "runtime/kernels/conv2d_s8_neon.c"}, {K_CONV_F32_FAST, "runtime/kernels/conv2d_s8_neondot.c"},
+    {K_CONV_F32_FAST, "runtime/kernels/conv2d_f32_ref.c"}, {K_CONV_F32_FAST, "runtime/kernels/conv2d_f32_avx512.c"},
+    {K_CONV_F32_FAST, "runtime/kernels/conv2d_f32_neon.c"}, {K_CONV_F32_FAST, "runtime/kernels/conv2d_f16_neonfp16.c"},
+    {K_CONV_F32_FAST, "runtime/kernels/unary_f32_ref.c"}, {K_CONV_F32_FAST, "runtime/fp16.c"},
 };
 
 static const char *const always_files[] = {
@@ -149,6 +157,15 @@ static void emit_array(emitter *e, const char *name, array_kind k, const void *d
   fprintf(e->h, "extern const %s %s[%lld];\n", types[k], name, (long long)(n ? n : 1));
 }
 
+static void f32_conv_params(const fv_graph *g, const fv_node *n, fv_conv2d_params *p) {
+  const fv_tensor *x = &g->tensors[n->inputs[0]], *y = &g->tensors[n->outputs[0]];
+  *p = (fv_conv2d_params){.in_c = (int)x->dims[1], .in_h = (int)x->dims[2], .in_w = (int)x->dims[3], .out_c = (int)y->dims[1],
+                          .out_h = (int)y->dims[2], .out_w = (int)y->dims[3], .k_h = n->attrs.kernel[0],
+                          .k_w = n->attrs.kernel[1], .stride_h = n->attrs.stride[0], .stride_w = n->attrs.stride[1],
+                          .pad_top = n->attrs.pads[0], .pad_left = n->attrs.pads[1], .dil_h = n->attrs.dilation[0],
+                          .dil_w = n->attrs.dilation[1], .act = n->act};
+}
+
 static void s8_conv_params(const fv_graph *g, const fv_node *n, fv_conv2d_s8_params *p) {
   const fv_tensor *x = &g->tensors[n->inputs[0]], *y = &g->tensors[n->outputs[0]];
   *p = (fv_conv2d_s8_params){
@@ -225,6 +242,21 @@ static void emit_constants(emitter *e, int ni, char *emitted) {
       emit_array(e, name, A_F32, n->f16_weights, fv_tensor_count(&g->tensors[t]));
       continue;
     }
+    if (n->op == FV_OP_CONV && k == 1 && n->precision == FV_STORE_F32 && e->f32_isa != FV_ISA_REF) {
+      fv_conv2d_params geom;
+      f32_conv_params(g, n, &geom);
+      const float *bias = n->num_inputs > 2 && n->inputs[2] >= 0 ? g->tensors[n->inputs[2]].data : NULL;
+      size_t size = fv_conv2d_f32_packed_size(e->f32_isa, &geom);
+      void *blob = size ? aligned_alloc(FV_CONV_ALIGN, (size + FV_CONV_ALIGN - 1) / FV_CONV_ALIGN * FV_CONV_ALIGN) : NULL;
+      if (blob && !fv_conv2d_f32_pack(e->f32_isa, &geom, g->tensors[t].data, bias, blob)) {
+        snprintf(name, sizeof name, "n%d_packed", ni);
+        emit_array(e, name, A_U8, blob, (int64_t)size);
+        size_t scratch = fv_conv2d_f32_scratch_size(e->f32_isa, &geom, geom.out_h);
+        if (scratch > e->scratch) e->scratch = scratch;
+      }
+      free(blob);
+      continue;
+    }
     if (emitted[t]) continue;
     emitted[t] = 1;
     snprintf(name, sizeof name, "t%d_const", t);
@@ -263,6 +295,7 @@ static const char *isa_enum(fv_conv_isa isa) {
   case FV_ISA_AVX512VNNI: return "FV_ISA_AVX512VNNI";
   case FV_ISA_NEON: return "FV_ISA_NEON";
   case FV_ISA_NEONDOT: return "FV_ISA_NEONDOT";
+  case FV_ISA_AVX512F: return "FV_ISA_AVX512F";
   default: return "FV_ISA_REF";
   }
 }
@@ -271,6 +304,11 @@ static const char *isa_enum(fv_conv_isa isa) {
 static fv_conv_isa board_s8_isa(const fv_board *b) {
   if (!b || !strcmp(b->arch, "x86_64")) return fv_conv2d_s8_best_isa();
   return b->dotprod ? FV_ISA_NEONDOT : FV_ISA_NEON;
+}
+
+static fv_conv_isa board_f32_isa(const fv_board *b) {
+  if (!b || !strcmp(b->arch, "x86_64")) return fv_conv2d_f32_best_isa();
+  return FV_ISA_NEON;
 }
 
 static const char *binary_name(fv_op op) {
@@ -334,8 +372,13 @@ static fv_status emit_node(emitter *e, int ni, fv_error *err) {
       else snprintf(w, sizeof w, "%s", b);
       fputs("    static const fv_conv2d_params p = ", c);
       conv_geom(c, g, n);
-      fprintf(c, ";\n    fv_conv2d_f32_ref(&p, %s, %s, %s, %s);\n", x, w, bias, y);
-      e->used |= K_CONV_F32;
+      if (n->precision == FV_STORE_F32 && e->f32_isa != FV_ISA_REF) {
+        fprintf(c, ";\n    run_conv_f32(ctx, %s, &p, n%d_packed, %s, %s, %d);\n", isa_enum(e->f32_isa), ni, x, y, (int)yd[2]);
+        e->used |= K_CONV_F32_FAST;
+      } else {
+        fprintf(c, ";\n    fv_conv2d_f32_ref(&p, %s, %s, %s, %s);\n", x, w, bias, y);
+        e->used |= K_CONV_F32;
+      }
     }
     break;
   case FV_OP_MAXPOOL:
@@ -588,7 +631,7 @@ fv_status fv_emit(const fv_graph *g, const fv_mem_plan *plan, const fv_emit_opts
   fv_status st = make_dirs(dir, err);
   if (st) return st;
   FILE *body = tmpfile();  /* the layer calls, written before the header that precedes them */
-  emitter e = {g, plan, o, tmpfile(), tmpfile(), tmpfile(), 0, board_s8_isa(o->board), 0};
+  emitter e = {g, plan, o, tmpfile(), tmpfile(), tmpfile(), 0, board_s8_isa(o->board), board_f32_isa(o->board), 0};
   char *emitted = calloc((size_t)g->num_tensors + 1, 1);
   int *ins = malloc(sizeof(int) * (size_t)(g->num_inputs + 1)), *outs = malloc(sizeof(int) * (size_t)(g->num_outputs + 1));
   if (!e.c || !e.w || !e.h || !body || !emitted || !ins || !outs) {
@@ -616,7 +659,7 @@ fv_status fv_emit(const fv_graph *g, const fv_mem_plan *plan, const fv_emit_opts
           plan->lower_bound ? (double)plan->arena_size / (double)plan->lower_bound : 1.0, (long long)plan->state_size,
           plan->num_steps);
   fprintf(c, "#include <math.h>\n#include <stdint.h>\n#include <string.h>\n\n#include \"fovea/fp16.h\"\n#include \"fovea/kernels.h\"\n"
-          "%s#include \"model.h\"\n#include \"weights.h\"\n\n", e.used & K_CONV_S8_FAST ? "#include \"conv2d_s8.h\"\n" : "");
+          "%s#include \"model.h\"\n#include \"weights.h\"\n\n", e.used & (K_CONV_S8_FAST | K_CONV_F32_FAST) ? "#include \"conv2d_s8.h\"\n" : "");
   int64_t scratch_off = (plan->arena_size + FV_PLAN_ALIGN - 1) / FV_PLAN_ALIGN * FV_PLAN_ALIGN;
   fprintf(c, "/* Convolution scratch (%s kernels), one slot per thread, after the planned buffers. */\n"
              "#define MODEL_SCRATCH_OFFSET %lld\n\n", fv_conv_isa_name(e.s8_isa), (long long)scratch_off);
@@ -656,6 +699,17 @@ fv_status fv_emit(const fv_graph *g, const fv_mem_plan *plan, const fv_emit_opts
         "  void (*job)(void *arg, int worker);\n  void *arg;\n} fv_pool;\n#endif\n\n", c);
   fputs("typedef struct model_context {\n  unsigned char *arena, *state;\n#if FV_THREADS > 1\n  fv_pool pool;\n"
         "  struct worker { struct model_context *ctx; int index; } workers[FV_THREADS - 1];\n#endif\n} model_context;\n\n", c);
+  if (e.used & K_CONV_F32_FAST)
+    fputs("typedef struct conv_f32_job {\n  fv_conv_isa isa;\n  const fv_conv2d_params *p;\n  const void *packed;\n"
+          "  const float *x;\n  float *y;\n  int rows;\n  unsigned char *scratch;\n} conv_f32_job;\n\n"
+          "static void conv_f32_rows(void *arg, int worker) {\n  const conv_f32_job *j = arg;\n"
+          "  int r0 = j->rows * worker / FV_THREADS, r1 = j->rows * (worker + 1) / FV_THREADS;\n"
+          "  fv_conv2d_f32_run(j->isa, j->p, j->packed, j->x, j->y, r0, r1, j->scratch + (size_t)worker * MODEL_SCRATCH_BYTES);\n}\n\n"
+          "static void run_conv_f32(model_context *ctx, fv_conv_isa isa, const fv_conv2d_params *p, const void *packed,\n"
+          "                         const float *x, float *y, int rows) {\n"
+          "  conv_f32_job j = {isa, p, packed, x, y, rows, ctx->arena + MODEL_SCRATCH_OFFSET};\n"
+          "#if FV_THREADS > 1\n  ctx->pool.job = conv_f32_rows;\n  ctx->pool.arg = &j;\n  pthread_barrier_wait(&ctx->pool.start);\n"
+          "  conv_f32_rows(&j, 0);\n  pthread_barrier_wait(&ctx->pool.done);\n#else\n  conv_f32_rows(&j, 0);\n#endif\n}\n\n", c);
   if (e.used & K_CONV_S8_FAST) {
     fputs("typedef struct conv_job {\n  fv_conv_isa isa;\n  const fv_conv2d_s8_params *p;\n  const void *packed;\n"
           "  const int8_t *x;\n  int8_t *y;\n  int rows;\n  unsigned char *scratch;\n} conv_job;\n\n"

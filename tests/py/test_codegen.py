@@ -147,10 +147,20 @@ def zoo_int8_bit_exact_on_host_and_under_qemu():
             check_int8(os.path.join(ROOT, "models", name + ".onnx"), fdir, tmp, 48, 64, boards)
 
 
+def assert_close(a, b, what, rel_l2):
+    for f in sorted(glob.glob(os.path.join(a, "*", "*.npy"))):
+        rel = os.path.relpath(f, a)
+        x, y = np.load(f).astype(np.float64), np.load(os.path.join(b, rel)).astype(np.float64)
+        e = np.linalg.norm(x - y) / max(np.linalg.norm(y), 1e-30)
+        assert e <= rel_l2, f"{what} {rel}: relative L2 {e:.3g} > {rel_l2}"
+
+
 @test
 def zoo_fp32_and_fp16_generated_match_their_references():
-    """The generated float code calls the reference kernels in the reference's
-    order, so the stated tolerance is 0 ULP."""
+    """fp16: the generated code calls the reference kernels in the reference's
+    order: 0 ULP.  fp32: the optimized convolutions fuse multiply-adds (one
+    rounding per tap instead of two, docs in runtime/kernels/conv2d_s8.h), so
+    the bound is relative L2 <= 1e-5 against the fp32 reference."""
     for name in ["rdae8", "deepfocus"]:
         model = os.path.join(ROOT, "models", name + ".onnx")
         with tempfile.TemporaryDirectory() as tmp:
@@ -163,7 +173,10 @@ def zoo_fp32_and_fp16_generated_match_their_references():
                 build(d)
                 out = os.path.join(tmp, "out_" + prec)
                 run_generated(d, os.path.join(fdir, "*"), out)
-                assert_same_outputs(out, ref, f"{name} {prec}", tol_ulp=0)
+                if prec == "fp16":
+                    assert_same_outputs(out, ref, f"{name} {prec}", tol_ulp=0)
+                else:
+                    assert_close(out, ref, f"{name} {prec}", 1e-5)
 
 
 @test
