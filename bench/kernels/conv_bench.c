@@ -7,7 +7,7 @@
  * A shape is C (C -> C) or CIN:COUT.  MACs count every tap, padding included:
  * out_h * out_w * out_c * in_c * 9.
  *
- * Each repeat computes the whole frame as row bands of R rows (default 48,
+ * Each repeat computes the whole frame as row bands of R rows (default 16,
  * the way the generated code calls the kernels: fv_conv2d_*_run per band),
  * timing every band.  Two numbers per variant:
  *   median  the median over repeats of the frame time (sum of its bands);
@@ -176,7 +176,7 @@ static result time_ref(int s8, const fv_conv2d_s8_params *p, const fv_conv2d_par
 }
 
 int main(int argc, char **argv) {
-  int W = 1280, H = 720, reps = 9, do_ref = 1, band = 48;
+  int W = 1280, H = 720, reps = 15, do_ref = 1, band = 16;
   const char *shapes = "16,21,32,43";
   for (int i = 1; i < argc; i++) {
     if (!strcmp(argv[i], "--size") && i + 1 < argc && sscanf(argv[i + 1], "%dx%d", &W, &H) == 2) i++;

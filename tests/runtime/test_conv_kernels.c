@@ -226,7 +226,8 @@ static void test_s8_random_shapes(void **state) {
 static void test_s8_wide_rows(void **state) {  /* past the reference's 2048-element chunk */
   (void)state;
   const conv_case cases[] = {sq(3, 2, 2100, 5, 3, 1, 1, 1), sq(2, 1, 2049, 17, 1, 1, 0, 1),
-                             sq(4, 3, 2301, 3, 3, 2, 1, 1), sq(1, 9, 4111, 2, 5, 1, 2, 2)};
+                             sq(4, 3, 2301, 3, 3, 2, 1, 1), sq(1, 9, 4111, 2, 5, 1, 2, 2),
+                             sq(40, 3, 601, 20, 3, 1, 1, 1) /* several row chunks (conv2d_s8_avx512vnni.c) */};
   int failures = 0;
   for (size_t i = 0; i < COUNT(cases); i++) failures += check_s8(&cases[i], i % 2 ? V_LEAKY : V_EXTREME);
   assert_int_equal(failures, 0);
