@@ -4,6 +4,7 @@
  *                                                        <input>.npy per input; recurrent state
  *                                                        carried; DIR/<frame>/<output>.npy
  *   --repeat N    run every frame N times (a soak; outputs of the last run are written)
+ *   --times       print every run's time ("time_ms T"), not only the median
  *   --profile F   (built with -DFV_PROFILE) a Chrome/Perfetto trace of every layer of every
  *                 frame: frames as slices, layers nested in them
  * Memory is allocated once at start-up; the arena has canary words at both
@@ -137,6 +138,7 @@ int main(int argc, char **argv) {
   const fv_model *m = &fv_compiled_model;
   const char *out = NULL, *frames = NULL, *given[MAX_IO] = {0}, *profile = NULL;
   long repeat = 1;
+  int print_times = 0;
   for (int i = 1; i < argc; i++) {
     if (!strcmp(argv[i], "--help")) {
       printf("usage: %s --input NAME=FILE.npy ... | --frames 'GLOB'  --out DIR [--repeat N]\n", argv[0]);
@@ -145,6 +147,7 @@ int main(int argc, char **argv) {
     else if (!strcmp(argv[i], "--frames") && i + 1 < argc) frames = argv[++i];
     else if (!strcmp(argv[i], "--repeat") && i + 1 < argc) repeat = atol(argv[++i]);
     else if (!strcmp(argv[i], "--profile") && i + 1 < argc) profile = argv[++i];
+    else if (!strcmp(argv[i], "--times")) print_times = 1;
     else if (!strcmp(argv[i], "--input") && i + 1 < argc) {
       char *eq = strchr(argv[++i], '=');
       int k = -1;
@@ -217,6 +220,7 @@ int main(int argc, char **argv) {
       if (frame_t1) frame_t1[timed] = fv_profile_now();
 #endif
       if (times) times[timed++] = now_ms() - t0;
+      if (times && print_times) printf("time_ms %.4f\n", times[timed - 1]);
       if (!canaries_ok(arena, m->arena_size) || !canaries_ok(state, m->state_size)) {
         fprintf(stderr, "model_run: %s wrote outside its arena or state\n", m->name);
         rc = 3;

@@ -24,9 +24,20 @@ static void broadcast_strides(const int64_t d[4], int64_t s[4]) {
   }
 }
 
+static int same_dims(const int64_t a[4], const int64_t b[4]) {
+  return a[0] == b[0] && a[1] == b[1] && a[2] == b[2] && a[3] == b[3];
+}
+
 void fv_binary_f32_ref(fv_binary_op op, const float *a, const int64_t a_dims[4],
                        const float *b, const int64_t b_dims[4], float *y,
                        const int64_t y_dims[4]) {
+  /* the common cases without index arithmetic: the same values either way */
+  if (same_dims(a_dims, y_dims) && (same_dims(b_dims, y_dims) || (b_dims[0] * b_dims[1] * b_dims[2] * b_dims[3] == 1))) {
+    size_t n = (size_t)(y_dims[0] * y_dims[1] * y_dims[2] * y_dims[3]);
+    int scalar = !same_dims(b_dims, y_dims);
+    for (size_t i = 0; i < n; i++) y[i] = apply(op, a[i], b[scalar ? 0 : i]);
+    return;
+  }
   int64_t sa[4], sb[4];
   broadcast_strides(a_dims, sa);
   broadcast_strides(b_dims, sb);

@@ -7,7 +7,10 @@ void fv_quantize_s8_ref(const float *x, size_t n, float scale, int32_t zp, int8_
     float r = isnan(x[i]) ? 0.0f : x[i] / scale;
     /* bounded before conversion: Inf and huge values clamp, never overflow lroundf */
     r = r < -512.0f ? -512.0f : r > 512.0f ? 512.0f : r;
-    y[i] = fv_clamp_s8((int32_t)lroundf(r) + zp, -128, 127);
+    /* round half away from zero, as lroundf, without the library call: r - t is exact */
+    float t = truncf(r);
+    if (fabsf(r - t) >= 0.5f) t += r < 0 ? -1.0f : 1.0f;
+    y[i] = fv_clamp_s8((int32_t)t + zp, -128, 127);
   }
 }
 

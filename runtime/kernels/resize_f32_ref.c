@@ -22,14 +22,26 @@ int fv_resize_nearest_source(const fv_resize_params *p, int i, int in_len, int o
   return nearest_index(p->nearest, source_coord(p->coord, i, in_len, out_len, scale), in_len);
 }
 
+/* Columns are mapped once per chunk of this many outputs (bounded stack). */
+#define NEAREST_CHUNK 1024
+
 void fv_resize_nearest_ref(const fv_resize_params *p, size_t elem, const void *x, void *y) {
-  char *yb = y;
-  for (int c = 0; c < p->c; c++) {
-    const char *xc = (const char *)x + (size_t)c * p->in_h * p->in_w * elem;
-    for (int oy = 0; oy < p->out_h; oy++) {
-      const char *row = xc + (size_t)fv_resize_nearest_source(p, oy, p->in_h, p->out_h, p->scale_h) * p->in_w * elem;
-      for (int ox = 0; ox < p->out_w; ox++, yb += elem)
-        memcpy(yb, row + (size_t)fv_resize_nearest_source(p, ox, p->in_w, p->out_w, p->scale_w) * elem, elem);
+  int src[NEAREST_CHUNK];
+  for (int x0 = 0; x0 < p->out_w; x0 += NEAREST_CHUNK) {
+    const int x1 = x0 + NEAREST_CHUNK < p->out_w ? x0 + NEAREST_CHUNK : p->out_w;
+    for (int ox = x0; ox < x1; ox++) src[ox - x0] = fv_resize_nearest_source(p, ox, p->in_w, p->out_w, p->scale_w);
+    for (int c = 0; c < p->c; c++) {
+      const char *xc = (const char *)x + (size_t)c * p->in_h * p->in_w * elem;
+      for (int oy = 0; oy < p->out_h; oy++) {
+        const char *row = xc + (size_t)fv_resize_nearest_source(p, oy, p->in_h, p->out_h, p->scale_h) * p->in_w * elem;
+        char *yr = (char *)y + (((size_t)c * p->out_h + oy) * p->out_w + x0) * elem;
+        if (elem == 1)
+          for (int ox = x0; ox < x1; ox++) yr[ox - x0] = row[src[ox - x0]];
+        else if (elem == 4)
+          for (int ox = x0; ox < x1; ox++) memcpy(yr + (size_t)(ox - x0) * 4, row + (size_t)src[ox - x0] * 4, 4);
+        else
+          for (int ox = x0; ox < x1; ox++) memcpy(yr + (size_t)(ox - x0) * elem, row + (size_t)src[ox - x0] * elem, elem);
+      }
     }
   }
 }
