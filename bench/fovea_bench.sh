@@ -28,7 +28,10 @@ PYEOF
   fi
   case $model in deepfocus*) calib="tests/data/focus/*.exr" ;; *) calib="tests/data/denoise/seq_0900[12]/*.exr" ;; esac
   [ -f $W/$model.fvq ] || $FOVEA calibrate $onnx --frames "$calib" -o $W/$model.fvq >&2 || continue
-  for prec in int8 fp32 fp16; do
+  # recurrent models: the benchmark frame feeds ORT non-zero state, the generated
+  # model starts from zero state, so int8 is compared with Fovea's own fp32 output
+  recurrent=0; grep -q '"state_in' "$B/$model.inputs.json" && recurrent=1
+  for prec in fp32 int8 fp16; do
     if [ $prec = fp16 ]; then
       echo "X,fovea,$model,fovea,fp16,-,no fp16 convolution kernel for x86: the generated fp16 code runs the scalar reference"
       continue
@@ -45,11 +48,16 @@ PYEOF
       $bin --frames "$W/$model.frame/*" --out $d/out --repeat $((REPS + 1)) --times 2>&2 |
         awk -v m=$model -v p=$prec -v t=$t '/^time_ms/ { if (n++) printf "S,fovea,%s,fovea,%s,%s,generated,%s,-\n", m, p, t, $2 }'
     done
-    $PY - "$d/out/f0/color_out.npy" "$B/$model.color_out.fp32.bin" "$model" "$prec" <<'PYEOF'
+    ref="$B/$model.color_out.fp32.bin"
+    if [ $recurrent = 1 ]; then
+      [ $prec = fp32 ] && { echo "X,fovea,$model,fovea,fp32,-,recurrent: ORT's frame has non-zero state; int8 is compared with this fp32"; continue; }
+      ref=$W/${model}_fp32_$SIZE/out/f0/color_out.npy
+    fi
+    $PY - "$d/out/f0/color_out.npy" "$ref" "$model" "$prec" <<'PYEOF'
 import sys
 import numpy as np
 x = np.load(sys.argv[1]).astype(np.float64).ravel()
-r = np.fromfile(sys.argv[2], np.float32).astype(np.float64)
+r = (np.load(sys.argv[2]) if sys.argv[2].endswith(".npy") else np.fromfile(sys.argv[2], np.float32)).astype(np.float64).ravel()
 tm = lambda v: (np.maximum(v, 0) / (1 + np.maximum(v, 0))) ** (1 / 2.2)
 mse = np.mean((tm(x) - tm(r)) ** 2)
 psnr = 10 * np.log10(1 / mse) if mse > 0 else float("inf")
