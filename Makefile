@@ -56,7 +56,7 @@ HOST_LIBS   := -lprotobuf-c -lOpenEXRCore-3_1 -lcrypto -lm
 RUNTIME_TESTS := $(patsubst tests/runtime/%.c,$(OUT)/tests/%,$(wildcard tests/runtime/test_*.c))
 HOST_TESTS    := $(patsubst tests/host/%.c,$(OUT)/tests/%,$(wildcard tests/host/test_*.c))
 
-.PHONY: all deps runtime test test-host test-cross demo clean bench dataset report board test-board
+.PHONY: all deps runtime test test-host test-cross demo clean bench dataset report board test-board fuzz
 ifeq ($(CROSS_COMPILE),)
 all: $(OUT)/fovea
 else
@@ -129,6 +129,26 @@ board:
 	@scripts/board/build.sh --board $(BOARD)
 test-board: deps
 	@tests/board/run.sh
+
+# Benchmarks (timings live here, never in tests): peers side by side with
+# Fovea's generated code, medians (docs/bench.md).
+bench: all
+	@scripts/deps.sh bench
+	@bench/run.sh
+
+# Speed against error for every zoo model and precision (docs/report.md).
+report: all
+	@scripts/report.sh
+
+# The full training set under data/ (installs Blender; docs/dataset.md).
+dataset:
+	@scripts/deps.sh dataset
+	@host_tools/datagen/make_dataset.sh
+
+# libFuzzer targets for every parser, FUZZ_SECONDS each (docs/robustness.md).
+FUZZ_SECONDS ?= 60
+fuzz: deps
+	@FUZZ_SECONDS=$(FUZZ_SECONDS) scripts/fuzz.sh
 
 demo: deps all
 	@scripts/demo.sh $(OUT)/fovea
