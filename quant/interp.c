@@ -307,7 +307,7 @@ static const void *input_view(fv_interp *in, const fv_node *n, int k, void **own
   *owned = NULL;
   /* constants the kernels do not read as values (shapes, pads, Conv weights of
    * an int8 node, which uses its lowered copy) pass as they are */
-  if (ts->data && (ts->dtype != FV_DTYPE_FLOAT32 || (n->precision == FV_STORE_S8 && !n->s8->consts[k])))
+  if (ts->data && (ts->dtype != FV_DTYPE_FLOAT32 || (n->precision == FV_STORE_S8 && (k >= 2 || !n->s8->consts[k]))))
     return ts->data;
   if (n->op == FV_OP_CONVERT) return in->bufs[t] ? in->bufs[t] : ts->data;
   if (n->precision == FV_STORE_S8) {
