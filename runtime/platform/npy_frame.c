@@ -75,8 +75,9 @@ static fv_status parse_header(const char *path, const char *h, fv_npy_info *info
     }
     if (info->rank == FV_NPY_MAX_RANK) return fv_plat_fail(err, FV_ERR_UNSUPPORTED, "%s: more than %d dimensions", path, FV_NPY_MAX_RANK);
     info->dims[info->rank++] = (int64_t)v;
+    /* both factors are <= 2^32, so the product itself could wrap (2^32 * 2^32 = 0) */
+    if (v != 0 && count > ((uint64_t)1 << 32) / v) return fv_plat_fail(err, FV_ERR_FORMAT, "%s: array too large", path);
     count *= v;
-    if (count > ((uint64_t)1 << 32)) return fv_plat_fail(err, FV_ERR_FORMAT, "%s: array too large", path);
     while (*s == ' ') s++;
     if (*s == ',') s++;
   }
