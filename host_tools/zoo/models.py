@@ -246,6 +246,11 @@ class DeepFocus(nn.Module):
         self.inp = conv3(5 * 4, width)
         self.body = nn.ModuleList([conv3(width, width) for _ in range(depth - 2)])
         self.outc = conv3(width, 3 * 4)
+        # start as the identity (color_out = color): the all-in-focus input is
+        # already ~41 dB from the defocused reference on the fixtures, and a
+        # random last layer would start at ~21 dB
+        nn.init.zeros_(self.outc.weight)
+        nn.init.zeros_(self.outc.bias)
 
     def features(self, color, depth, focus, aperture):
         diop = recip(torch.clamp(depth, min=MIN_DEPTH))
