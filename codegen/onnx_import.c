@@ -255,6 +255,9 @@ static fv_status add_constant(fv_graph *g, const Onnx__NodeProto *np, fv_error *
   const Onnx__AttributeProto *a = np->attribute[0];
   char what[300];
   snprintf(what, sizeof what, "node \"%s\" (Constant)", np->name ? np->name : "");
+  /* as for other nodes: a second definition would replace (and leak) the first */
+  if (ct->producer >= 0 || ct->data || ct->rank >= 0)
+    return fv_fail(err, FV_ERR_FORMAT, "%s: %s: tensor \"%s\" is produced twice", g->path, what, np->output[0]);
   if (!strcmp(a->name, "value") && a->t) return tensor_data(g->path, what, a->t, ct, err);
   size_t n = !strcmp(a->name, "value_floats") ? a->n_floats : !strcmp(a->name, "value_ints") ? a->n_ints : 1;
   int is_float = !strcmp(a->name, "value_float") || !strcmp(a->name, "value_floats");
