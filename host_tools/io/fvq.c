@@ -71,7 +71,7 @@ fv_status fv_fvq_read(const char *path, fv_graph *g, fv_fvq_info *info, fv_stora
   if (!f) return fv_fail(err, FV_ERR_IO, "%s: cannot open: %s", path, strerror(errno));
   char line[2048], hex[65];
   fv_status st = fv_file_sha256(g->path, hex, err);
-  int lineno = 0, ended = 0, version = 0;
+  int lineno = 0, ended = 0, version = 0, have_sha = 0;
   memset(info, 0, sizeof *info);
   while (!st && !ended && fgets(line, sizeof line, f)) {
     lineno++;
@@ -86,6 +86,7 @@ fv_status fv_fvq_read(const char *path, fv_graph *g, fv_fvq_info *info, fv_stora
       if (strcmp(key, "fovea-qparams") || nf != 2 || (version = atoi(a)) != 1)
         st = fv_fail(err, FV_ERR_FORMAT, "%s: not a Fovea quantization file (version 1)", path);
     } else if (!strcmp(key, "sha256") && nf == 2) {
+      have_sha = 1;
       if (strcmp(a, hex))
         st = fv_fail(err, FV_ERR_ARG, "%s: made for another model (its sha256 differs from %s's)", path, g->path);
     } else if (!strcmp(key, "model") && nf == 2) {
@@ -119,6 +120,8 @@ fv_status fv_fvq_read(const char *path, fv_graph *g, fv_fvq_info *info, fv_stora
   }
   if (!st && !version) st = fv_fail(err, FV_ERR_FORMAT, "%s: empty file", path);
   if (!st && !ended) st = fv_fail(err, FV_ERR_FORMAT, "%s: truncated (no \"end\" line)", path);
+  /* the hash is what ties ranges to one model: rdae8 and rdae16 share every tensor name */
+  if (!st && !have_sha) st = fv_fail(err, FV_ERR_FORMAT, "%s: no sha256 line: cannot tell which model it was made for", path);
   fclose(f);
   return st;
 }
