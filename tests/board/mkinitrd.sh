@@ -16,6 +16,8 @@ cp $B/busybox/bin/busybox $R/bin/
 cp tests/board/init.sh $R/init
 cp tests/board/guest_tests.sh $R/bin/guest_tests.sh
 aarch64-linux-gnu-strip -o $R/bin/fovea-board "$fb"
+# the zoo denoiser build (tests/board/build_zoo.sh), when there is one
+[ -x $B/zoo-a53/fovea-board ] && aarch64-linux-gnu-strip -o $R/bin/fovea-board-zoo $B/zoo-a53/fovea-board
 cp "$tools"/gpiowatch "$tools"/v4l2ctl $R/bin/
 chmod +x $R/init $R/bin/*
 # Load order from the host's modprobe over the unpacked kernel, so every

@@ -52,6 +52,7 @@ tools() {
   done
 }
 step tools tools
+step zoo_model tests/board/build_zoo.sh
 step initrd tests/board/mkinitrd.sh $B/a53/fovea-board $B/tools
 kver=$(cat $B/kver)
 since() { awk -v a="$(date +%s.%N)" -v b="$1" 'BEGIN { printf "%.1f", a - b }'; }
@@ -83,12 +84,14 @@ if awk -v w="$wall" 'BEGIN { exit !(w < 120) }' && grep -q '^FVTEST-END' $serial
 else bad boot_and_run_under_2_minutes "took $wall s"; fi
 
 # ---- host-side checks on what came back through the 9p share -------------------
-for d in yuyv nv12 rgb24 after_faults; do
+for d in yuyv nv12 rgb24 after_faults zoo; do
   dump=$RUN/out/$d ref=$RUN/ref/$d
+  fb="$B/host/fovea-board --model toy-box3"
+  [ $d = zoo ] && fb="$B/zoo-host/fovea-board --model rdae8"
   n=$(ls $dump/raw_*.npy 2>/dev/null | wc -l)
   if [ "$n" -eq 0 ]; then bad "bitexact_$d" "no raw frames came back"; continue; fi
   mkdir -p $ref
-  if ! $B/host/fovea-board --model toy-box3 --raw $dump --out $ref >$ref/log.txt 2>&1; then
+  if ! $fb --raw $dump --out $ref >$ref/log.txt 2>&1; then
     bad "bitexact_$d" "host replay failed: $(tail -1 $ref/log.txt)"; continue
   fi
   same=0 diff=()
@@ -97,6 +100,7 @@ for d in yuyv nv12 rgb24 after_faults; do
   done
   if [ "$same" -eq "$n" ] && [ ${#diff[@]} -eq 0 ]; then ok "bitexact_$d ($n frames, aarch64 board = x86-64 host)"
   else bad "bitexact_$d" "$same of $n outputs identical; differ: ${diff[*]:-missing outputs}"; fi
+  [ $d = zoo ] && continue  # the toy model's numpy check; the zoo's reference is the replay above
   if r=$(/usr/bin/python3 tests/board/reference.py $dump 2>&1); then ok "numpy_reference_$d"
   else bad "numpy_reference_$d" "$r"; fi
 done
