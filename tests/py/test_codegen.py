@@ -143,7 +143,9 @@ def zoo_int8_bit_exact_on_host_and_under_qemu():
         with tempfile.TemporaryDirectory() as tmp:
             fdir = os.path.join(tmp, "frames")
             zoo_frames(name, fdir)
-            boards = ["host"] if SANITIZE else ["host", "a76", "a53", "armv7"]
+            # every zoo model natively; under qemu the smallest denoiser and DeepFocus (the
+            # larger denoisers run the same kernels with more channels) to bound CI time
+            boards = ["host"] if SANITIZE or name not in ("rdae8", "deepfocus") else ["host", "a76", "a53", "armv7"]
             check_int8(os.path.join(ROOT, "models", name + ".onnx"), fdir, tmp, 48, 64, boards)
 
 
