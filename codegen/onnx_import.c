@@ -302,6 +302,8 @@ static fv_status import_graph(fv_graph *g, const Onnx__ModelProto *m, fv_error *
     if (t < 0) return fv_fail(err, FV_ERR_FORMAT, "%s: initializer %zu has no name", g->path, i);
     char what[300];
     snprintf(what, sizeof what, "initializer \"%s\"", tp->name);
+    if (g->tensors[t].data)  /* names are unique in ONNX; a second one would replace (and leak) the first */
+      return fv_fail(err, FV_ERR_FORMAT, "%s: %s is given twice", g->path, what);
     fv_status st = tensor_data(g->path, what, tp, &g->tensors[t], err);
     if (st) return st;
   }
