@@ -47,6 +47,9 @@ fv_status fv_host_model_load(fv_host_model *m, const char *path, fv_error *err) 
 }
 
 int fv_parse_precision(const char *s, fv_run_precision *p) {
+  /* all of it: fovea run declares p on the stack and fills only qparams after
+   * this, and prepare reads ranges_from and choice */
+  memset(p, 0, sizeof *p);
   p->acc = FV_PRECISION_FP32;
   if (!strcmp(s, "fp32")) p->mode = FV_MODE_FP32;
   else if (!strcmp(s, "fp32-acc64")) p->mode = FV_MODE_FP32, p->acc = FV_PRECISION_FP32_ACC64;
