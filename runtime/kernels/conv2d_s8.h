@@ -81,7 +81,7 @@ int fv_conv2d_s8_run(fv_conv_isa isa, const fv_conv2d_s8_params *p, const void *
  * accumulate with fused multiply-add in the reference's order (bias, then taps
  * in (ic, ky, kx) order): each step rounds once instead of twice, so results
  * differ from fv_conv2d_f32_ref by at most (K + 1) * 2^-24 * (|bias| + sum|w*x|)
- * (observed: a few ULPs; docs/kernels.md).  ARMv7 NEON (no by-element fused
+ * (observed: 2 ULP of that sum; docs/kernels.md).  ARMv7 NEON (no by-element fused
  * multiply-add) and REF equal the reference bit for bit (zero signs aside). */
 int fv_conv2d_f32_isa_available(fv_conv_isa isa);
 fv_conv_isa fv_conv2d_f32_best_isa(void);
