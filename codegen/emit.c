@@ -590,6 +590,7 @@ static fv_status copy_embedded(const char *dir, const char *path, fv_error *err)
 
 /* Reads back a temporary file into memory (the emitter writes through FILE*). */
 static char *slurp(FILE *f, size_t *size) {
+  if (!f || fflush(f) != 0 || ferror(f)) return NULL;  /* a write to the temporary failed (disk full) */
   long n = ftell(f);
   if (n < 0) return NULL;
   char *buf = malloc((size_t)n + 1);
@@ -812,9 +813,15 @@ fv_status fv_emit(const fv_graph *g, const fv_mem_plan *plan, const fv_emit_opts
           o->model_name, o->precision, nin, nout, FV_PLAN_ALIGN);
   size_t n;
   char *text;
-  if (!st && (text = slurp(c, &n))) st = write_text(dir, "model.c", text, n, err), free(text);
-  if (!st && (text = slurp(e.w, &n))) st = write_text(dir, "weights.c", text, n, err), free(text);
-  if (!st && (text = slurp(e.h, &n))) st = write_text(dir, "weights.h", text, n, err), free(text);
+  /* a temporary that cannot be read back is an error, not a file left out */
+  FILE *const parts[3] = {c, e.w, e.h};
+  static const char *const part_names[3] = {"model.c", "weights.c", "weights.h"};
+  for (int i = 0; !st && i < 3; i++) {
+    text = slurp(parts[i], &n);
+    st = text ? write_text(dir, part_names[i], text, n, err)
+              : fv_fail(err, FV_ERR_IO, "%s/%s: write failed: cannot write or read back its temporary file", dir, part_names[i]);
+    free(text);
+  }
   if (!st) {
     char h[2048];
     int len = snprintf(h, sizeof h,
