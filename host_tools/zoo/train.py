@@ -12,8 +12,10 @@ with LoG a 9x9 Laplacian of Gaussian (sigma 1.5) and d/dt the frame difference,
 weighted over the 7 frames by [0.011, 0.044, 0.135, 0.325, 0.607, 0.882, 1.0]
 (later frames count more).  Recurrent states start at zero.
 
-DeepFocus: random crops of the views; loss L1 + 0.5 * L1 of x/y gradients in
-log1p space, on the crop minus an 8 px margin (blur reaches outside a crop).
+DeepFocus: random crops of the views (--crop 128 = whole 128x128 views); loss
+L1 + 0.5 * L1 of x/y gradients in log1p space, leaving out an 8 px band along
+crop edges that lie inside the frame (the blur there depends on pixels outside
+the crop); real frame borders stay in the loss.
 
 Adam (lr 1e-3 -> cosine to 5e-5, betas 0.9/0.99), time-budgeted: it trains for
 --minutes of wall time, then saves models/<name>.pt and exports
@@ -165,6 +167,17 @@ class FocusSampler:
         c = self.crop
         y, x = 2 * r.randrange((H - c) // 2 + 1), 2 * r.randrange((W - c) // 2 + 1)
         out = {k: v[k][:, y:y + c, x:x + c] for k in ("color", "depth", "reference")}
+        mask = np.ones((1, c, c), np.float32)
+        m = 8
+        if y > 0:
+            mask[:, :m] = 0
+        if y + c < H:
+            mask[:, -m:] = 0
+        if x > 0:
+            mask[:, :, :m] = 0
+        if x + c < W:
+            mask[:, :, -m:] = 0
+        out["mask"] = mask
         if r.random() < 0.5:
             out = {k: a[..., ::-1] for k, a in out.items()}
         if r.random() < 0.5:
@@ -184,12 +197,17 @@ class FocusSampler:
         return {k: torch.from_numpy(np.stack([it[k] for it in items], 0)) for k in items[0]}
 
 
-def focus_loss(out, ref, margin=8):
-    m = margin
-    lo, lr = tlog(out)[..., m:-m, m:-m], tlog(ref)[..., m:-m, m:-m]
-    l1 = (lo - lr).abs().mean()
-    gx = ((lo[..., 1:] - lo[..., :-1]) - (lr[..., 1:] - lr[..., :-1])).abs().mean()
-    gy = ((lo[..., 1:, :] - lo[..., :-1, :]) - (lr[..., 1:, :] - lr[..., :-1, :])).abs().mean()
+def focus_loss(out, ref, mask=None):
+    """L1 + 0.5 * L1 of x/y gradients in log1p space, averaged over mask."""
+    lo, lr = tlog(out), tlog(ref)
+    if mask is None:
+        mask = torch.ones_like(lo[:, :1])
+    den = lambda m: m.sum() * lo.shape[1] + 1e-6
+    l1 = ((lo - lr).abs() * mask).sum() / den(mask)
+    mx = mask[..., 1:] * mask[..., :-1]
+    my = mask[..., 1:, :] * mask[..., :-1, :]
+    gx = (((lo[..., 1:] - lo[..., :-1]) - (lr[..., 1:] - lr[..., :-1])).abs() * mx).sum() / den(mx)
+    gy = (((lo[..., 1:, :] - lo[..., :-1, :]) - (lr[..., 1:, :] - lr[..., :-1, :])).abs() * my).sum() / den(my)
     return l1 + 0.5 * (gx + gy), np.array([l1.item(), gx.item() + gy.item()])
 
 
@@ -221,6 +239,7 @@ def main():
     ap.add_argument("--crop", type=int, default=64)
     ap.add_argument("--lr", type=float, default=1e-3)
     ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--warmup", type=int, default=0, help="linear lr warm-up steps")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--max-seqs", type=int, default=0)
     ap.add_argument("--log", default=None)
@@ -267,12 +286,14 @@ def main():
         if el >= budget:
             break
         lr = 5e-5 + 0.5 * (a.lr - 5e-5) * (1 + math.cos(math.pi * min(el / budget, 1.0)))
+        if step < a.warmup:                       # linear warm-up
+            lr *= (step + 1) / a.warmup
         for g in opt.param_groups:
             g["lr"] = lr
         b = sampler.batch(batch)
         if focus:
             out = model(b["color"], b["depth"], b["focus"], b["aperture"])
-            loss, parts = focus_loss(out, b["reference"])
+            loss, parts = focus_loss(out, b["reference"], b["mask"])
         else:
             out = run_sequence(model, b)
             loss, parts = denoise_loss(out, b["reference"], FRAME_WEIGHTS)
