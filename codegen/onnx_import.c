@@ -45,11 +45,11 @@ static fv_status read_file(const char *path, unsigned char **data, size_t *size,
     len += got;
     if (got == 0) break;
   }
-  int bad = ferror(f);
+  int bad = ferror(f), e = errno;
   fclose(f);
   if (bad) {
     free(buf);
-    return fv_fail(err, FV_ERR_IO, "%s: read failed", path);
+    return fv_fail(err, FV_ERR_IO, "%s: read failed: %s", path, strerror(e));  /* a directory: EISDIR */
   }
   *data = buf;
   *size = len;

@@ -118,6 +118,7 @@ fv_status fv_fvq_read(const char *path, fv_graph *g, fv_fvq_info *info, fv_stora
       st = fv_fail(err, FV_ERR_FORMAT, "%s:%d: unknown line \"%s\"", path, lineno, key);
     }
   }
+  if (!st && ferror(f)) st = fv_fail(err, FV_ERR_IO, "%s: read failed: %s", path, strerror(errno));  /* a directory: EISDIR */
   if (!st && !version) st = fv_fail(err, FV_ERR_FORMAT, "%s: empty file", path);
   if (!st && !ended) st = fv_fail(err, FV_ERR_FORMAT, "%s: truncated (no \"end\" line)", path);
   /* the hash is what ties ranges to one model: rdae8 and rdae16 share every tensor name */
