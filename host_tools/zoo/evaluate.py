@@ -78,20 +78,30 @@ def main():
         if family == "deepfocus":
             if not views:
                 continue
-            ps, rs, ss, pin, rin = [], [], [], [], []
+            ps, rs, ss, pin, rin, bo, bi, bf = [], [], [], [], [], [], [], []
             with torch.no_grad():
                 for v in views:
                     t = lambda x: torch.from_numpy(np.asarray(x, np.float32))[None]
                     out = model(t(v["color"]), t(v["depth"]), torch.full((1, 1, 1, 1), v["focus"]),
                                 torch.full((1, 1, 1, 1), v["aperture"]))[0].numpy()
                     ps.append(M.psnr(out, v["reference"]))
+                    # PSNR restricted to the pixels the defocus changes (tone-mapped
+                    # reference and all-in-focus input differ by > 0.03 somewhere)
+                    tr, tc, to = M.tonemap(v["reference"]), M.tonemap(v["color"]), M.tonemap(out)
+                    mask = np.abs(tr - tc).max(0) > 0.03
+                    if mask.any():
+                        bo.append(10 * np.log10(1 / np.mean(((to - tr) ** 2)[:, mask])))
+                        bi.append(10 * np.log10(1 / np.mean(((tc - tr) ** 2)[:, mask])))
+                        bf.append(float(mask.mean()))
                     rs.append(M.rmse(out, v["reference"]))
                     ss.append(M.ssim(out, v["reference"]))
                     pin.append(M.psnr(v["color"], v["reference"]))
                     rin.append(M.rmse(v["color"], v["reference"]))
             result["models"][name] = dict(rmse=float(np.mean(rs)), psnr=float(np.mean(ps)),
                                           ssim=float(np.mean(ss)), input_rmse=float(np.mean(rin)),
-                                          input_psnr=float(np.mean(pin)), n=len(views), trained=trained)
+                                          input_psnr=float(np.mean(pin)), n=len(views), trained=trained,
+                                          blurred_psnr=float(np.mean(bo)), input_blurred_psnr=float(np.mean(bi)),
+                                          blurred_fraction=float(np.mean(bf)))
         else:
             if not seqs:
                 continue
@@ -112,9 +122,11 @@ def main():
                   f"{r['mean_psnr']:.2f} | {r['temporal']:.4f} |")
     for name, r in result["models"].items():
         if "psnr" in r:
-            print(f"\n| model | RMSE | PSNR dB | SSIM | input (all-in-focus) RMSE | input PSNR dB |\n|---|---|---|---|---|---|\n"
-                  f"| {name} | {r['rmse']:.4f} | {r['psnr']:.2f} | {r['ssim']:.4f} | {r['input_rmse']:.4f} | "
-                  f"{r['input_psnr']:.2f} |")
+            print(f"\n| | RMSE | PSNR dB | SSIM | PSNR dB, blurred pixels ({100 * r['blurred_fraction']:.1f}%) |\n"
+                  f"|---|---|---|---|---|\n"
+                  f"| {name} | {r['rmse']:.4f} | {r['psnr']:.2f} | {r['ssim']:.4f} | {r['blurred_psnr']:.2f} |\n"
+                  f"| input (all-in-focus) | {r['input_rmse']:.4f} | {r['input_psnr']:.2f} | | "
+                  f"{r['input_blurred_psnr']:.2f} |")
     if a.json:
         with open(a.json, "w") as f:
             json.dump(result, f, indent=1)
