@@ -316,6 +316,8 @@ static fv_status import_graph(fv_graph *g, const Onnx__ModelProto *m, fv_error *
     if (t < 0) return fv_fail(err, FV_ERR_FORMAT, "%s: input %zu has no name", g->path, i);
     fv_tensor *it = &g->tensors[t];
     if (it->data) continue; /* initializers listed as inputs by old exporters */
+    if (it->rank >= 0)  /* a second listing would leak the first's dim names and count the input twice */
+      return fv_fail(err, FV_ERR_FORMAT, "%s: input \"%s\" is listed twice", g->path, vi->name);
     const Onnx__TypeProto *tp = vi->type;
     if (!tp || tp->value_case != ONNX__TYPE_PROTO__VALUE_TENSOR_TYPE || !tp->tensor_type ||
         tp->tensor_type->elem_type != ONNX__TENSOR_PROTO__DATA_TYPE__FLOAT)
