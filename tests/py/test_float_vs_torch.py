@@ -262,20 +262,26 @@ def zoo_models_match_torch_on_every_output():
 
 @test
 def zoo_mac_totals_match_an_independent_count():
+    """Every convolution torch runs (modules and functional calls alike, counted by
+    wrapping F.conv2d), at full 1280x720, against `fovea info`."""
     from models import load_zoo, example_inputs
     for name in zoo_names():
         model = load_zoo(name)
         h, w = 720, 1280
         total = [0]
+        real_conv2d = F.conv2d
 
-        def hook(mod, inp, out):
-            total[0] += out.numel() * mod.in_channels * mod.kernel_size[0] * mod.kernel_size[1]
+        def counting_conv2d(x, weight, *args, **kw):
+            out = real_conv2d(x, weight, *args, **kw)
+            total[0] += out.numel() * weight.shape[1] * weight.shape[2] * weight.shape[3]
+            return out
 
-        hooks = [m.register_forward_hook(hook) for m in model.modules() if isinstance(m, nn.Conv2d)]
-        with torch.no_grad():
-            model(*example_inputs(model, h, w))
-        for hk in hooks:
-            hk.remove()
+        F.conv2d = counting_conv2d
+        try:
+            with torch.no_grad():
+                model(*example_inputs(model, h, w))
+        finally:
+            F.conv2d = real_conv2d
         r = subprocess.run([FOVEA, "info", os.path.join(ROOT, "models", name + ".onnx"), "--size", f"{w}x{h}"],
                            capture_output=True, text=True)
         assert r.returncode == 0, r.stderr
