@@ -17,6 +17,7 @@ int fv_cmd_compare(int argc, char **argv);
 int fv_cmd_calibrate(int argc, char **argv);
 int fv_cmd_debug(int argc, char **argv);
 int fv_cmd_compile(int argc, char **argv);
+int fv_cmd_profile(int argc, char **argv), fv_cmd_budget(int argc, char **argv), fv_cmd_select(int argc, char **argv);
 
 /* "WxH" -> width, height; -1 when malformed. */
 int fv_parse_size(const char *s, int64_t *w, int64_t *h);

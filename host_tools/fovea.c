@@ -16,6 +16,7 @@ static const struct {
   {"compile", fv_cmd_compile, "static C for a board (or --plan: the schedule, arena map and tile plan)"},
   {"baseline", fv_cmd_baseline, "classical denoisers and defocus on an EXR sequence"},
   {"compare", fv_cmd_compare, "RMSE, PSNR, SSIM and temporal error of EXR frames against a reference"},
+  {"profile", fv_cmd_profile, "per-layer times of a model_run_profile trace"}, {"budget", fv_cmd_budget, "a model against its latency budget (trace or cost model)"}, {"select", fv_cmd_select, "the cheapest model meeting an error budget (make report's CSV)"},
 };
 
 static void usage(FILE *f) {
