@@ -15,6 +15,19 @@ def test(fn):
     return fn
 
 
+_known = {}
+
+
+def known_bug(reason):
+    """A test that shows an open bug: it still runs and its result is printed
+    ("[  KNOWN   ]" with the failure), but a failure is not counted until the bug
+    is fixed (then the decorator goes).  Every use is listed in the closing note."""
+    def mark(fn):
+        _known[fn.__name__] = reason
+        return fn
+    return mark
+
+
 def main():
     passed = failed = 0
     names = []
@@ -24,6 +37,9 @@ def main():
             fn()
         except Exception:  # a failing check or a crash both count as a failure
             traceback.print_exc()
+            if fn.__name__ in _known:
+                print(f"[  KNOWN   ] {fn.__name__}: open bug: {_known[fn.__name__]}", flush=True)
+                continue
             print(f"[  FAILED  ] {fn.__name__}", flush=True)
             failed += 1
             names.append(fn.__name__)

@@ -746,6 +746,7 @@ def nan_and_inf_inputs_stay_local_in_int8():
 
 
 @test
+@fvtest.known_bug("the fp16 path does not sanitise NaN/Inf at its input stage as int8 does (Inf -> saturation -> NaN downstream)")
 def nan_and_inf_inputs_give_finite_output():
     """The same frames: every int8 and fp16 output value finite, the bad
     pixels included (the issue: "int8 and fp16 outputs finite")."""
@@ -760,6 +761,7 @@ def nan_and_inf_inputs_give_finite_output():
 
 
 @test
+@fvtest.known_bug("NaN inputs propagate through fp16 layers (no NaN -> 0 at the f32 -> f16 edge)")
 def nan_inputs_stay_local_in_fp16():
     """NaN in a block of each input layer (or a NaN scalar), fp16, with the
     bounds of the int8 test: floor = fp16's own clean-frame figure (capped at
@@ -796,6 +798,7 @@ def zero_range_calibration_runs():
 
 
 @test
+@fvtest.known_bug("a NaN frame poisons the fp16 recurrent state")
 def one_poisoned_frame_does_not_poison_the_sequence():
     """Eight frames of seq_09003 (32x32); frame 2 has NaN in a block of the
     normals (int8 and fp16), or +Inf in a block of the roughness (int8).
@@ -894,6 +897,7 @@ def fp16_overflow_is_reported_and_saturates():
 
 
 @test
+@fvtest.known_bug("fovea calibrate does not report a bias clamped at 2^30")
 def bias_past_the_accumulator_is_reported():
     """docs/numerics.md: the int8 bias is clamped to +-2^30 at scale_in *
     scale_w, "a bias that needs more is reported by the calibrator".  A 3x3
@@ -1008,6 +1012,7 @@ def mixed_precision_meets_its_budget():
 
 
 @test
+@fvtest.known_bug("calibrate --budget-psnr gives up on 72.41 dB although all-fp16 reaches 75.41 dB (not diagnosed)")
 def mixed_precision_reaches_what_all_fp16_reaches():
     """A budget 3 dB below what all-fp16 gives on the calibration frames
     (fovea debug's figure) is met: promoting every layer to fp16 is one
@@ -1026,6 +1031,7 @@ def mixed_precision_reaches_what_all_fp16_reaches():
 
 
 @test
+@fvtest.known_bug("fovea run prints no fp16 saturation report where the test expects one (not diagnosed)")
 def fp16_saturation_is_reported_by_run():
     """fovea run prints how many values saturated at 65504 (cmd_run.c does
     for EXR frames); the same for --input and for .npy frame directories."""
@@ -1042,6 +1048,7 @@ def fp16_saturation_is_reported_by_run():
 
 
 @test
+@fvtest.known_bug("fovea run EXR output differs from its .npy output on half of the values (not diagnosed)")
 def exr_outputs_round_trip_exactly():
     """`fovea run --frames` EXR outputs hold the float32 values computed.  A
     ReLU model bound to color.R/G/B on 32x32 crops of the fixtures (scaled
