@@ -644,8 +644,8 @@ def uniform_and_extreme_frames_track_float():
     ranges, so they are no harder than a real frame).  DeepFocus at depth 1e10
     everywhere (CoC just past its calibrated range) and at 1e-6 in a block
     (clipped to 5 cm: a CoC about 30 times the calibrated maximum, which int8
-    clamps by design) get only the fp16 bound and a 5 dB int8 floor (measured
-    ~28 and ~17 dB)."""
+    clamps by design) get only the fp16 bound and a 5 dB int8 floor (the
+    test prints what int8 reaches)."""
     common = {"black": dict(color=0.0), "near block": dict(depth=fill(1e-6, BLOCK)),
               "sky block": dict(depth=fill(1e10, BLOCK)), "sky": dict(depth=1e10)}
     cases = {"rdae8": dict(common, white=dict(color=1.0, albedo=1.0), denormal=dict(color=1e-40, roughness=1e-42)),
@@ -746,7 +746,7 @@ def nan_and_inf_inputs_stay_local_in_int8():
 
 
 @test
-@fvtest.known_bug("the fp16 path does not sanitise NaN/Inf at its input stage as int8 does (Inf -> saturation -> NaN downstream)")
+@fvtest.known_bug("the f32 output stage uses the raw graph inputs ((exp(y)-1)*(albedo+0.01) in the denoisers, colour + correction in DeepFocus): +-Inf albedo or +Inf colour reach the int8 and fp16 outputs; graph inputs are never sanitised")
 def nan_and_inf_inputs_give_finite_output():
     """The same frames: every int8 and fp16 output value finite, the bad
     pixels included (the issue: "int8 and fp16 outputs finite")."""
@@ -798,7 +798,7 @@ def zero_range_calibration_runs():
 
 
 @test
-@fvtest.known_bug("a NaN frame poisons the fp16 recurrent state")
+@fvtest.known_bug("a NaN frame poisons the fp16 recurrent state: NaN enters fp16 unsanitised and the state carries it forever")
 def one_poisoned_frame_does_not_poison_the_sequence():
     """Eight frames of seq_09003 (32x32); frame 2 has NaN in a block of the
     normals (int8 and fp16), or +Inf in a block of the roughness (int8).
@@ -1012,7 +1012,7 @@ def mixed_precision_meets_its_budget():
 
 
 @test
-@fvtest.known_bug("calibrate --budget-psnr gives up on 72.41 dB although all-fp16 reaches 75.41 dB (not diagnosed)")
+@fvtest.known_bug("cmd_calibrate.c mixed_search ranks and promotes only layers with MACs; zero-MAC int8 layers (Concat, Add, MaxPool, Resize, the state) stay int8 and cap the PSNR far below all-fp16")
 def mixed_precision_reaches_what_all_fp16_reaches():
     """A budget 3 dB below what all-fp16 gives on the calibration frames
     (fovea debug's figure) is met: promoting every layer to fp16 is one
@@ -1031,7 +1031,7 @@ def mixed_precision_reaches_what_all_fp16_reaches():
 
 
 @test
-@fvtest.known_bug("fovea run prints no fp16 saturation report where the test expects one (not diagnosed)")
+@fvtest.known_bug("cmd_run.c prints the fp16 saturation warning only in run_frames (EXR sequences); run_tensors (--input, .npy frame directories) never does")
 def fp16_saturation_is_reported_by_run():
     """fovea run prints how many values saturated at 65504 (cmd_run.c does
     for EXR frames); the same for --input and for .npy frame directories."""
@@ -1048,7 +1048,7 @@ def fp16_saturation_is_reported_by_run():
 
 
 @test
-@fvtest.known_bug("fovea run EXR output differs from its .npy output on half of the values (not diagnosed)")
+@fvtest.known_bug("OpenEXRCore 3.1 ZIP encoder stores a chunk whose deflate output is exactly the packed size as compressed but reads it back as raw (AcademySoftwareFoundation/openexr#2306); host_tools/io/exr.c writes ZIP through it")
 def exr_outputs_round_trip_exactly():
     """`fovea run --frames` EXR outputs hold the float32 values computed.  A
     ReLU model bound to color.R/G/B on 32x32 crops of the fixtures (scaled
@@ -1104,8 +1104,8 @@ def long_recurrent_int8_run_stays_bounded():
     No NaN or Inf anywhere; the int8 error against float on the last 100
     frames is at most twice (+1e-6) that on the first 100 (mean squared
     tone-mapped error): the recurrent state does not accumulate quantization
-    error.  Measured on the host: about 7 ms (float) and 10 ms (int8) per
-    frame, some 50 s for the test."""
+    error.  Measured on the host: about 7 ms (float) and 10 ms (int8) of
+    CPU per frame, about 45 s of CPU for the test."""
     src = [denoise_tensors(read_exr(f)[0], 0, 0, 128) for f in sorted(glob.glob(os.path.join(DENOISE, "seq_*", "*.exr")))]
     rng = np.random.default_rng(2000)
     frames = []
