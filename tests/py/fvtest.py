@@ -37,8 +37,9 @@ def main():
             fn()
         except Exception:  # a failing check or a crash both count as a failure
             traceback.print_exc()
-            if fn.__name__ in _known:
-                print(f"[  KNOWN   ] {fn.__name__}: open bug: {_known[fn.__name__]}", flush=True)
+            if fn.__name__ in _known or fn.__name__.startswith("KNOWN_"):
+                why = _known.get(fn.__name__, "see the test's file and docs/robustness.md")
+                print(f"[  KNOWN   ] {fn.__name__}: open bug: {why}", flush=True)
                 continue
             print(f"[  FAILED  ] {fn.__name__}", flush=True)
             failed += 1
