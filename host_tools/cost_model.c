@@ -621,7 +621,11 @@ static fv_status trace_stats(tparse *p, int frames_skip, fv_trace *t, fv_error *
   if (near) {
     for (int f = 0; f < nf; f++) near[f] = (near_frame){fabs(t->frame_ms[f] - t->frame_median_ms), f};
     qsort(near, (size_t)nf, sizeof *near, by_distance);
+    /* a fifth of the frames, as many on each side of the median: with an even
+     * count both middle frames (the median is their mean) */
     int k = (nf + 4) / 5;
+    if ((nf - k) % 2) k++;
+    if (k > nf) k = nf;
     t->typical_frames = k;
     for (int i = 0; i < t->num_layers; i++) {
       double sum = 0;

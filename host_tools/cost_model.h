@@ -93,7 +93,8 @@ typedef struct fv_trace {
   double frame_median_ms, frame_p99_ms, frame_min_ms, frame_max_ms;
   double layers_sum_ms;          /* sum over layers of their median */
   double typical_sum_ms;         /* sum over layers of typical_ms: the median frame's decomposition */
-  int typical_frames;            /* frames typical_ms averages: the 20% (at least 1) nearest the median frame */
+  int typical_frames;            /* frames typical_ms averages: the 20% (at least 1; with the frame count, of
+                                  * the same parity, so both middle frames of an even count) nearest the median */
   double covered_median;         /* median over kept frames of (sum of that frame's layers) / frame */
   int num_layers;                /* by step; steps never seen are left out */
   fv_trace_layer *layers;
