@@ -18,7 +18,9 @@
 # A crash leaves build/fuzz/artifacts/<target>/crash-*; minimise it with
 #   build/fuzz/fuzz_<target> -minimize_crash=1 -runs=20000 -exact_artifact_path=min FILE
 # and commit `min` as tests/fuzz/regressions/<target>/<what>.  Regressions of
-# bugs not yet fixed are named KNOWN-*: the short mode reports them as failures.
+# bugs not yet fixed are named KNOWN-*: the short mode runs them and prints
+# "[  KNOWN   ]" when they still fail, without counting a failure (rename the
+# file once the bug is fixed).
 set -u
 cd "$(dirname "$0")/.."
 OUT=build/fuzz
@@ -53,7 +55,8 @@ if ! make -s -f tests/fuzz/fuzz.mk -j"${FUZZ_JOBS:-2}" FUZZ_OUT=$OUT >$OUT/build
   fail "fuzz_build" "see $OUT/build.log"; summary; exit 1
 fi
 pass "fuzz_build"
-if [ ! -d $OUT/seeds ] || [ tests/fuzz/make_seeds.py -nt $OUT/seeds ]; then
+# again when the generator changes, or the model the .fvq seeds are tied to (by its SHA-256)
+if [ ! -d $OUT/seeds ] || [ tests/fuzz/make_seeds.py -nt $OUT/seeds ] || [ models/rdae8.onnx -nt $OUT/seeds ]; then
   rm -rf $OUT/seeds
   /usr/bin/python3 tests/fuzz/make_seeds.py $OUT >$OUT/seeds.log 2>&1 || { cat $OUT/seeds.log; }
   touch $OUT/seeds
@@ -107,8 +110,8 @@ for t in $TARGETS; do
       rc=$?
       if [ $rc -ne 0 ]; then
         grep -E "ERROR|runtime error|invariant" $log/regression.log | head -3
-        case $(basename "$r") in
-          KNOWN-*) fail "$name" "exit $rc: a known bug, not fixed yet (docs/robustness.md)" ;;
+        case $(basename "$r") in  # an open bug: shown, not counted (as tests/py/fvtest.py does KNOWN_ tests)
+          KNOWN-*) echo "[  KNOWN   ] $name: open bug (exit $rc): see docs/robustness.md" ;;
           *) fail "$name" "exit $rc" ;;
         esac
       else

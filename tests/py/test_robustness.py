@@ -26,7 +26,8 @@ run; stack usage of the generated model and every runtime kernel; UBSan
 (-fno-sanitize-recover) through generated int8 code on the hard cases.
 
 Tests named KNOWN_* check something that is broken today (docs/robustness.md
-says what and where); they fail until it is fixed."""
+says what and where): fvtest prints them as [  KNOWN   ] and does not count
+them until the bug is fixed, when they pass."""
 import functools
 import glob
 import hashlib
@@ -132,7 +133,13 @@ def env():
         e["src"].append((c, attrs))
         write_exr(os.path.join(seq, f"frame_{i:03d}.exr"), c, attrs)
     e["frames"] = os.path.join(seq, "*.exr")
-    e["model"] = os.path.join(MODELS, "rdae8.onnx")
+    # copies taken once: the zoo may be re-exported while this runs, and each .fvq
+    # is tied to the exact bytes of its model
+    for name in ["rdae8", "rdae16", "deepfocus"]:
+        e[name] = os.path.join(TMP, "models", name + ".onnx")
+        os.makedirs(os.path.dirname(e[name]), exist_ok=True)
+        shutil.copyfile(os.path.join(MODELS, name + ".onnx"), e[name])
+    e["model"] = e["rdae8"]
     e["q"] = os.path.join(TMP, "rdae8.fvq")
     sh([FOVEA, "calibrate", e["model"], "--frames", e["frames"], "-o", e["q"]])
     focus = os.path.join(TMP, "focus")
@@ -140,10 +147,10 @@ def env():
     ch, attrs = read_exr(sorted(glob.glob(os.path.join(FOCUS, "*.exr")))[0])
     write_exr(os.path.join(focus, "view_000.exr"), crop(ch), attrs)
     e["q_deepfocus"] = os.path.join(TMP, "deepfocus.fvq")
-    sh([FOVEA, "calibrate", os.path.join(MODELS, "deepfocus.onnx"), "--frames", os.path.join(focus, "*.exr"),
+    sh([FOVEA, "calibrate", e["deepfocus"], "--frames", os.path.join(focus, "*.exr"),
         "-o", e["q_deepfocus"]])
     e["q16"] = os.path.join(TMP, "rdae16.fvq")
-    sh([FOVEA, "calibrate", os.path.join(MODELS, "rdae16.onnx"), "--frames", e["frames"], "-o", e["q16"]])
+    sh([FOVEA, "calibrate", e["rdae16"], "--frames", e["frames"], "-o", e["q16"]])
     # npy inputs of one frame, for run --input
     e["npy"] = {}
     c = e["src"][0][0]
@@ -603,7 +610,7 @@ def qparams_made_for_another_model():
     p = bad_file("nosha.fvq", b"".join(l for l in open(e["q"], "rb").readlines() if not l.startswith(b"sha256")))
     for cmd in QPARAM_CMDS:
         probs += run_case(cmd, ".fvq without sha256 on rdae16", ["nosha.fvq"], "sha256",
-                          model=os.path.join(MODELS, "rdae16.onnx"), q=p)
+                          model=e["rdae16"], q=p)
     report(probs)
 
 
@@ -666,7 +673,7 @@ def KNOWN_compile_leaves_a_mixed_directory_when_a_write_fails():
     weights.c."""
     e = env()
     report(run_case("compile", "rdae16 over rdae8, file size limit 60 KiB", ["weights.c"], "write|too large|failed",
-                    preexec=fsize_limit(FSIZE["compile"]), model=os.path.join(MODELS, "rdae16.onnx"), q=e["q16"]))
+                    preexec=fsize_limit(FSIZE["compile"]), model=e["rdae16"], q=e["q16"]))
 
 
 @test
@@ -1090,7 +1097,7 @@ def stack_usage_of_target_code_is_bounded():
     runtime = sorted(glob.glob(os.path.join(ROOT, "runtime", "*.c")) + glob.glob(os.path.join(ROOT, "runtime", "kernels", "*.c")) +
                      [os.path.join(ROOT, "runtime", "platform", f) for f in ["frame_convert.c", "npy_frame.c", "plat_error.c"]])
     gens = []
-    for name, model, q in [("rdae8", e["model"], e["q"]), ("deepfocus", os.path.join(MODELS, "deepfocus.onnx"), e["q_deepfocus"])]:
+    for name, model, q in [("rdae8", e["model"], e["q"]), ("deepfocus", e["deepfocus"], e["q_deepfocus"])]:
         d = os.path.join(TMP, "stack_" + name)
         sh([FOVEA, "compile", model, "--precision", "int8", "--qparams", q, "--board", "host", "--size", "128x128", "-o", d])
         gens.append(d)

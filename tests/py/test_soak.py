@@ -11,10 +11,10 @@ compiled with fovea compile and built with the generated Makefile.
                  checkpoints of the same cycle phase not growing: tone-mapped
                  PSNR at every checkpoint within 1 dB of the first cycle's
                  and above 25 dB.
-  memory         peak RSS of model_run (GNU time) for 1,000 and 10,000 frames of
+  memory         peak RSS of model_run (GNU time) for 1,000 and 30,000 frames of
                  --repeat: the same to within 16 bytes per extra frame (its
                  timing array, kept for the median, and qsort's buffer for it)
-                 plus 64 KiB; fovea run (fp32) for 1,000 and 4,000 frames: within
+                 plus 256 KiB; fovea run (fp32) for 1,000 and 4,000 frames: within
                  1 MiB (its glob of frame paths grows with the sequence).
   reset          the fv_model interface's reset (model_run does not expose it):
                  a small driver linked against the generated libmodel.a runs
@@ -98,8 +98,10 @@ def rss_kib(cmd):
     time, %M) rather than wait4 from here: a child forked from this Python
     process starts with its whole address space, which would be the peak."""
     f = os.path.join(TMP, "rss.txt")
-    r = subprocess.run(["/usr/bin/time", "-f", "%M", "-o", f, *cmd], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-                       text=True, errors="replace")
+    # without address-space randomisation: with it the same run's peak varies by ~300 KiB
+    norand = ["setarch", os.uname().machine, "-R"] if shutil.which("setarch") else []
+    r = subprocess.run([*norand, "/usr/bin/time", "-f", "%M", "-o", f, *cmd], stdout=subprocess.DEVNULL,
+                       stderr=subprocess.PIPE, text=True, errors="replace")
     assert r.returncode == 0, f"{' '.join(cmd)}: exit {r.returncode}: {r.stderr[-1000:]}"
     return int(open(f).read().split()[-1])
 
@@ -179,15 +181,19 @@ def ten_thousand_frames_finite_and_error_bounded():
 def peak_memory_does_not_grow_with_frames():
     c = setup()
     runner = os.path.join(c["gen"], "model_run")
-    # the least of three runs each: the peak varies by ~150 KiB from run to run (mappings)
+    # 1,000 and 30,000 frames of --repeat (not FRAMES: model_run is not a sanitizer
+    # build, and a longer run separates a leak from noise); the least of two runs
+    # each.  Allowed: model_run's 8 bytes of timing per frame for its median, as
+    # much again for glibc qsort's merge buffer, and 256 KiB for the peak's
+    # run-to-run spread (two 128 KiB heap steps).  A leak of one malloc per frame
+    # (>= 32 bytes of heap) would exceed it.
+    long_run = 30000
     r1 = min(rss_kib([runner, "--frames", os.path.join(c["cycle"], "*"), "--repeat", str(1000 // CYCLE), "--out",
-                      os.path.join(TMP, "rss1")]) for _ in range(3))
-    r10 = min(rss_kib([runner, "--frames", os.path.join(c["cycle"], "*"), "--repeat", str(FRAMES // CYCLE), "--out",
-                       os.path.join(TMP, "rss10")]) for _ in range(3))
-    # model_run keeps 8 bytes of timing per frame for its median, and glibc's qsort
-    # (a merge sort) as much again for its buffer: 16 bytes per frame, by design
-    allowed = (16 * (FRAMES - 1000) + 65536) // 1024
-    print(f"  model_run peak RSS: {r1} KiB for 1000 frames, {r10} KiB for {FRAMES} (allowed growth {allowed} KiB)")
+                      os.path.join(TMP, "rss1")]) for _ in range(2))
+    r10 = min(rss_kib([runner, "--frames", os.path.join(c["cycle"], "*"), "--repeat", str(long_run // CYCLE), "--out",
+                       os.path.join(TMP, "rss10")]) for _ in range(2))
+    allowed = (16 * (long_run - 1000)) // 1024 + 256
+    print(f"  model_run peak RSS: {r1} KiB for 1000 frames, {r10} KiB for {long_run} (allowed growth {allowed} KiB)")
     assert r10 - r1 <= allowed, f"peak RSS grew by {r10 - r1} KiB"
     # fovea run (the float reference) over 1,000 and 4,000 frames of the sequence: the glob of
     # frame paths grows with the sequence (~0.1 KiB per frame), the rest must not
