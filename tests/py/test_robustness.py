@@ -268,7 +268,7 @@ def run_case(cmd, what, names, problem=None, preexec=None, existing=True, out=No
         if with_existing and out is None:
             src = os.path.join(TMP, "good", cmd)
             (shutil.copytree if os.path.isdir(src) else shutil.copy2)(src, target)
-            if preexec is as_nobody:
+            if preexec is as_nobody:  # the copy must be writable by nobody
                 for p in [target] + (glob.glob(os.path.join(target, "**"), recursive=True) if os.path.isdir(target) else []):
                     os.chmod(p, 0o777 if os.path.isdir(p) else 0o666)
         before = snapshot(target) if cmd in OUTPUT_KIND else None
@@ -423,20 +423,21 @@ def unreadable_files():
     q_ok = os.path.join(locked, "ok.fvq")
     shutil.copy(e["q"], q_ok)
     os.chmod(q_ok, 0o644)
-    probe = subprocess.run(["cat", files["model.onnx"]], preexec_fn=as_nobody, capture_output=True)
+    drop = as_nobody if os.geteuid() == 0 else None  # not root: mode 000 already bites
+    probe = subprocess.run(["cat", files["model.onnx"]], preexec_fn=drop, capture_output=True)
     if probe.returncode == 0:
         print("  (mode 000 is readable as nobody here: case (b) skipped)")
     else:
         for cmd in MODEL_CMDS:
             probs += run_case(cmd, "model mode 000", ["model.onnx"], "permission", model=files["model.onnx"],
-                              preexec=as_nobody, q=q_ok)
+                              preexec=drop, q=q_ok)
         for cmd in QPARAM_CMDS:
-            probs += run_case(cmd, ".fvq mode 000", ["q.fvq"], "permission", q=files["q.fvq"], preexec=as_nobody)
+            probs += run_case(cmd, ".fvq mode 000", ["q.fvq"], "permission", q=files["q.fvq"], preexec=drop)
         probs += run_case("run_npy", ".npy mode 000", ["x.npy"], "permission", npy={"depth": files["x.npy"]},
-                          preexec=as_nobody)
+                          preexec=drop)
         for cmd in FRAME_CMDS:
             probs += run_case(cmd, "frame mode 000", ["frame_001.exr"], "permission|cannot|access",
-                              frames=os.path.join(seq, "*.exr"), preexec=as_nobody, q=q_ok, earlier_frames_ok=True)
+                              frames=os.path.join(seq, "*.exr"), preexec=drop, q=q_ok, earlier_frames_ok=True)
     # (c) FIFOs whose writer sends garbage
     fifo_dir = os.path.join(TMP, "fifo")
     os.makedirs(fifo_dir)
