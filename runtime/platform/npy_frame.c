@@ -157,11 +157,20 @@ fv_status fv_npy_save(const char *path, fv_npy_dtype dtype, const int64_t *dims,
   h[len++] = '\n';
   h[8] = (char)((len - 10) & 0xff), h[9] = (char)((len - 10) >> 8);
   size_t bytes = (size_t)count * (dtype == FV_NPY_F32 ? 4 : 1);
-  int fd = open(path, O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
+  /* through a temporary name and rename, so a failed write (a full disk) leaves
+   * no partial file and an existing one as it was */
+  char tmp[4096 + 8];  /* callers build paths in 4096-byte buffers */
+  int n = snprintf(tmp, sizeof tmp, "%s.tmp", path);
+  if (n < 0 || (size_t)n >= sizeof tmp) return fv_plat_fail(err, FV_ERR_ARG, "%.64s...: path too long", path);
+  int fd = open(tmp, O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
   if (fd < 0) return fv_plat_fail(err, FV_ERR_IO, "%s: cannot create: %s", path, strerror(errno));
   int bad = write_full(fd, h, (size_t)len) || write_full(fd, data, bytes);
   int saved = errno;
   if (close(fd) != 0 && !bad) bad = 1, saved = errno;
-  if (bad) return fv_plat_fail(err, FV_ERR_IO, "%s: write: %s", path, strerror(saved));
+  if (!bad && rename(tmp, path) != 0) bad = 1, saved = errno;
+  if (bad) {
+    unlink(tmp);
+    return fv_plat_fail(err, FV_ERR_IO, "%s: write: %s", path, strerror(saved));
+  }
   return FV_OK;
 }
