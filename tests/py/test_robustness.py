@@ -678,6 +678,29 @@ def KNOWN_compile_leaves_a_mixed_directory_when_a_write_fails():
 
 
 @test
+def generated_runner_full_disk_keeps_the_existing_output():
+    """model_run (the generated runner) over an earlier output with
+    RLIMIT_FSIZE below one output file: exit 1 with one line naming the file,
+    the old output byte for byte as it was, no partial or temporary file."""
+    e = env()
+    runner = generated("plain")
+    frames = os.path.join(TMP, "mr_frames")
+    c = e["src"][0][0]
+    npy_frame(os.path.join(frames, "f0"), {n: np.stack([c[k] for k in ch])[None] for n, ch in
+              [("color", ["color.R", "color.G", "color.B"]), ("albedo", ["albedo.R", "albedo.G", "albedo.B"]),
+               ("normal", ["normal.X", "normal.Y", "normal.Z"]), ("depth", ["depth.Z"]), ("roughness", ["roughness.Y"])]})
+    out = os.path.join(TMP, "mr_out")
+    sh([runner, "--frames", os.path.join(frames, "*"), "--out", out])
+    before = snapshot(out)
+    r = subprocess.run([runner, "--frames", os.path.join(frames, "*"), "--out", out], capture_output=True, text=True,
+                       errors="replace", preexec_fn=fsize_limit(1024))
+    probs = check_failure(r, ["color_out.npy"], "model_run [file size limit 1024]", "write|too large")
+    if snapshot(out) != before:
+        probs.append(f"model_run: existing output changed: {snapshot(out)} vs {before}")
+    report(probs)
+
+
+@test
 def full_disk_as_a_full_tmpfs():
     """A 256 KiB tmpfs holding the existing outputs, then filled: ENOSPC."""
     env()
