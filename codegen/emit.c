@@ -166,6 +166,17 @@ static void f32_conv_params(const fv_graph *g, const fv_node *n, fv_conv2d_param
                           .dil_w = n->attrs.dilation[1], .act = n->act};
 }
 
+static void s8_conv_params(const fv_graph *g, const fv_node *n, fv_conv2d_s8_params *p);
+
+/* Whether an int8 Conv runs the board's optimized kernel: only parameters every
+ * variant handles exactly (fv_conv2d_s8_check); else the reference kernel. */
+static int s8_conv_fast(const emitter *e, const fv_node *n) {
+  if (e->s8_isa == FV_ISA_REF) return 0;
+  fv_conv2d_s8_params p;
+  s8_conv_params(e->g, n, &p);
+  return fv_conv2d_s8_check(&p) == 0;
+}
+
 static void s8_conv_params(const fv_graph *g, const fv_node *n, fv_conv2d_s8_params *p) {
   const fv_tensor *x = &g->tensors[n->inputs[0]], *y = &g->tensors[n->outputs[0]];
   *p = (fv_conv2d_s8_params){
@@ -187,7 +198,7 @@ static void emit_constants(emitter *e, int ni, char *emitted) {
   if (n->op == FV_OP_CONVERT) return;
   if (n->precision == FV_STORE_S8 && s) {
     int64_t oc = n->op == FV_OP_CONV ? g->tensors[n->outputs[0]].dims[1] : 0;
-    if (n->op == FV_OP_CONV && e->s8_isa != FV_ISA_REF) {  /* weights packed for the board's kernel */
+    if (n->op == FV_OP_CONV && s8_conv_fast(e, n)) {  /* weights packed for the board's kernel */
       fv_conv2d_s8_params p;
       s8_conv_params(g, n, &p);
       size_t size = fv_conv2d_s8_packed_size(e->s8_isa, &p.geom);
@@ -358,7 +369,7 @@ static fv_status emit_node(emitter *e, int ni, fv_error *err) {
       conv_geom(c, g, n);
       fprintf(c, ", %d, %d, %d, %d, n%d_bias, n%d_rq, n%d_rq%s};\n", xt->q.zero_point, yt->q.zero_point, n->s8->out_min,
               n->s8->out_max, ni, ni, ni, n->s8->rq_neg != n->s8->rq_pos ? "_neg" : "");
-      if (e->s8_isa != FV_ISA_REF) {
+      if (s8_conv_fast(e, n)) {
         fprintf(c, "    run_conv_s8(ctx, %s, &p, n%d_packed, %s, %s, %d);\n", isa_enum(e->s8_isa), ni, x, y, (int)yd[2]);
         e->used |= K_CONV_S8_FAST;
       } else {

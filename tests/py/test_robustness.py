@@ -1006,7 +1006,7 @@ def ubsan_generated_int8_on_the_hard_cases():
 
 
 @test
-def KNOWN_tiny_requantization_multiplier_compiles():
+def tiny_requantization_multiplier_compiles():
     """The same Conv with a bias of 1e9 on channel 3: the output range is
     then so wide that M = s_in * s_w / s_out < 2^-32, which lower_s8 stores
     with n capped at 62 and m < 2^30 (docs/numerics.md, commit df3665c).  The
