@@ -48,7 +48,7 @@ typedef struct options {
   fv_pixfmt format;
   int width, height;       /* 0: the model input's */
   unsigned buffers;
-  int timeout_ms, retries, matrix, range, dump_raw, info;
+  int timeout_ms, retries, matrix, range, dump_raw, dump_input, info;
 } options;
 
 static volatile sig_atomic_t stop_requested;
@@ -89,6 +89,7 @@ static void usage(FILE *f) {
           "  --profile FILE      Chrome trace (chrome://tracing, Perfetto) of every frame's stages\n"
           "  --out DIR           write each frame's outputs as DIR/out_NNNN_<name>.npy\n"
           "  --dump-raw          also write the captured bytes (DIR/raw_NNNN.npy, DIR/capture.txt)\n"
+          "  --dump-input        also write the model's inputs as fed (DIR/in_NNNN/<name>.npy, a frame for fovea run)\n"
           "  --format F          YUYV (default), UYVY, NV12 or RGB24\n"
           "  --size WxH          capture size to ask for (default: the model input's)\n"
           "  --buffers N         mmap ring size, 2..%d (default 4)\n"
@@ -124,6 +125,7 @@ static int parse_args(int argc, char **argv, options *o) {
       exit(0);
     } else if (!strcmp(a, "--info")) o->info = 1, takes = 0;
     else if (!strcmp(a, "--dump-raw")) o->dump_raw = 1, takes = 0;
+    else if (!strcmp(a, "--dump-input")) o->dump_input = 1, takes = 0;
     else if (!v) {
       fprintf(stderr, "fovea-board: %s needs a value (or is unknown)\n", a);
       return -1;
@@ -151,6 +153,10 @@ static int parse_args(int argc, char **argv, options *o) {
   int sources = !!o->v4l2 + !!o->npy + !!o->raw;
   if (!o->info && sources != 1) {
     fprintf(stderr, "fovea-board: give exactly one of --v4l2, --npy, --raw (see --help)\n");
+    return -1;
+  }
+  if (o->dump_input && !o->out) {
+    fprintf(stderr, "fovea-board: --dump-input needs --out DIR\n");
     return -1;
   }
   if (o->dump_raw && (!o->out || !o->v4l2)) {
@@ -601,6 +607,30 @@ static int write_outputs(const options *o, const runner *r, long index) {
   return 0;
 }
 
+/* The inputs exactly as the model read them, as a directory of <name>.npy:
+ * `fovea run --frames 'DIR/in_*'` feeds them to the host references. */
+static int dump_inputs(const options *o, const runner *r, long index) {
+  char dir[512];
+  snprintf(dir, sizeof dir, "%s/in_%04ld", o->out, index);
+  if (mkdir(dir, 0777) && errno != EEXIST) {
+    fprintf(stderr, "fovea-board: %s: cannot create: %s\n", dir, strerror(errno));
+    return -1;
+  }
+  for (int j = 0; j < r->n_in; j++) {
+    char path[640], name[64];
+    int64_t dims[4];
+    for (int d = 0; d < 4; d++) dims[d] = r->in[j].io->dims[d];
+    safe_name(name, sizeof name, r->in[j].io->name);
+    snprintf(path, sizeof path, "%s/%s.npy", dir, name);
+    fv_error err;
+    if (fv_npy_save(path, FV_NPY_F32, dims, 4, r->in[j].data, &err) != FV_OK) {
+      fprintf(stderr, "fovea-board: %s\n", err.msg);
+      return -1;
+    }
+  }
+  return 0;
+}
+
 static int dump_raw(const options *o, const frame *f, long index) {
   char path[512];
   int64_t dims[1] = {(int64_t)f->bytes};
@@ -659,6 +689,7 @@ static int run_frames(const options *o, runner *r, source *s, fv_marker *mk, pro
       return EXIT_IO;
     }
     if (o->out && write_outputs(o, r, i)) return EXIT_IO;
+    if (o->dump_input && dump_inputs(o, r, i)) return EXIT_IO;
     int64_t t4 = now_ns();
     /* latency from the driver's capture timestamp when it is on our clock */
     int64_t lat = f.timestamp_ns > 0 && f.timestamp_ns <= t3 && t3 - f.timestamp_ns < 10000000000LL ? t3 - f.timestamp_ns : t3 - t0;

@@ -100,7 +100,30 @@ for d in yuyv nv12 rgb24 after_faults zoo; do
   done
   if [ "$same" -eq "$n" ] && [ ${#diff[@]} -eq 0 ]; then ok "bitexact_$d ($n frames, aarch64 board = x86-64 host)"
   else bad "bitexact_$d" "$same of $n outputs identical; differ: ${diff[*]:-missing outputs}"; fi
-  [ $d = zoo ] && continue  # the toy model's numpy check; the zoo's reference is the replay above
+  if [ $d = zoo ]; then  # the integer reference (fovea run) on the inputs the replay fed the model
+    if ! $fb --raw $dump --out $ref/inputs --dump-input >$ref/inputs.log 2>&1; then
+      bad intref_zoo "input dump failed: $(tail -1 $ref/inputs.log)"; continue
+    fi
+    if ! build/host/fovea run models/rdae8.onnx --precision int8 --qparams $B/rdae8.fvq \
+        --frames "$ref/inputs/in_*" --out $ref/intref >$ref/intref.log 2>&1; then
+      bad intref_zoo "fovea run failed: $(tail -1 $ref/intref.log)"; continue
+    fi
+    if r=$(/usr/bin/python3 -c '
+import glob, os, sys
+import numpy as np
+board, ref = sys.argv[1], sys.argv[2]
+outs = sorted(glob.glob(os.path.join(board, "out_*_*.npy")))
+same = 0
+for f in outs:
+    i, name = os.path.basename(f)[4:-4].split("_", 1)
+    a, b = np.load(f), np.load(os.path.join(ref, "in_" + i, name + ".npy"))
+    if a.shape != b.shape or a.tobytes() != b.tobytes():
+        sys.exit("%s differs from the integer reference: max |d| %g" % (os.path.basename(f), np.abs(a - b).max()))
+    same += 1
+print("%d outputs" % same)' $dump $ref/intref 2>&1); then ok "intref_zoo ($r, aarch64 board = fovea run --precision int8)"
+    else bad intref_zoo "$(echo "$r" | tail -1)"; fi
+    continue
+  fi
   if r=$(/usr/bin/python3 tests/board/reference.py $dump 2>&1); then ok "numpy_reference_$d"
   else bad "numpy_reference_$d" "$r"; fi
 done
