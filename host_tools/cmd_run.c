@@ -186,7 +186,7 @@ static fv_status run_one_frame(void *user, const char *path, size_t index, int n
   fv_status st = FV_OK;
   if (!r->m->prepared) {
     fv_bind bind = {.height = img->height, .width = img->width};
-    st = fv_host_model_prepare_as(r->m, &bind, r->prec, err);
+    st = fv_host_model_prepare_frame(r->m, &bind, r->prec, path, err);
   }
   if (!st && new_sequence) fv_host_model_reset_state(r->m);
   if (!st) st = fv_host_model_bind_frame(r->m, path, img, err);

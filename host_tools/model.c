@@ -61,10 +61,21 @@ int fv_parse_precision(const char *s, fv_run_precision *p) {
   return 0;
 }
 
-fv_status fv_host_model_prepare_as(fv_host_model *m, const fv_bind *bind, const fv_run_precision *p, fv_error *err) {
+/* frame: what the sizes came from (an EXR frame or an .npy frame directory),
+ * named first when the graph cannot take them: the error is the frame's. */
+static fv_status prepare(fv_host_model *m, const fv_bind *bind, const fv_run_precision *p, const char *frame,
+                         fv_error *err) {
   if (m->prepared) return fv_fail(err, FV_ERR_ARG, "%s: already prepared", m->graph.path);
   fv_graph *g = &m->graph;
   fv_status st = fv_graph_prepare(g, bind, err);
+  if (st && frame && err) {
+    char why[sizeof err->msg];
+    snprintf(why, sizeof why, "%s", err->msg);
+    if (bind->height && bind->width)
+      fv_fail(err, st, "%s: frame is %lldx%lld, which the model cannot take: %s", frame, (long long)bind->width,
+              (long long)bind->height, why);
+    else fv_fail(err, st, "%s: the model cannot take this frame's inputs: %s", frame, why);
+  }
   fv_storage *choice = NULL;
   int quantized = p->mode == FV_MODE_INT8 || p->mode == FV_MODE_MIXED;
   if (!st && quantized && p->ranges_from) {
@@ -88,6 +99,15 @@ fv_status fv_host_model_prepare_as(fv_host_model *m, const fv_bind *bind, const 
   if (!st) st = fv_interp_init(&m->interp, g, p->acc, err);
   m->prepared = !st;
   return st;
+}
+
+fv_status fv_host_model_prepare_as(fv_host_model *m, const fv_bind *bind, const fv_run_precision *p, fv_error *err) {
+  return prepare(m, bind, p, NULL, err);
+}
+
+fv_status fv_host_model_prepare_frame(fv_host_model *m, const fv_bind *bind, const fv_run_precision *p, const char *frame,
+                                      fv_error *err) {
+  return prepare(m, bind, p, frame, err);
 }
 
 int fv_host_model_is_state_output(const fv_host_model *m, int tensor) {
@@ -156,7 +176,7 @@ fv_status fv_host_model_bind_npy_frame(fv_host_model *m, const char *dir, const 
     names[n++] = m->graph.tensors[t].name;
   }
   fv_bind bind = {.num_shapes = n, .shape_names = names, .shapes = (const int64_t(*)[4])shapes};
-  if (!st && !m->prepared) st = fv_host_model_prepare_as(m, &bind, p, err);
+  if (!st && !m->prepared) st = fv_host_model_prepare_frame(m, &bind, p, dir, err);
   for (int k = 0; !st && k < n; k++) {
     int t = fv_graph_find_tensor(&m->graph, names[k]);
     if ((int64_t)fv_array_count(&arrays[k]) != fv_tensor_count(&m->graph.tensors[t]))
@@ -173,7 +193,7 @@ fv_status fv_host_model_bind_any(fv_host_model *m, const char *path, const fv_ex
   if (!img) return fv_host_model_bind_npy_frame(m, path, p, err);
   if (!m->prepared) {
     fv_bind bind = {.height = img->height, .width = img->width};
-    fv_status st = fv_host_model_prepare_as(m, &bind, p, err);
+    fv_status st = fv_host_model_prepare_frame(m, &bind, p, path, err);
     if (st) return st;
   }
   return fv_host_model_bind_frame(m, path, img, err);

@@ -38,6 +38,10 @@ int fv_parse_precision(const char *s, fv_run_precision *p);
 /* Shapes the graph for a frame size or explicit input shapes, applies the
  * precision and sets up the interpreter; recurrent states start at zero. */
 fv_status fv_host_model_prepare_as(fv_host_model *m, const fv_bind *bind, const fv_run_precision *p, fv_error *err);
+/* The same for the sizes of a frame (path): when the graph cannot take them,
+ * the error names the frame first. */
+fv_status fv_host_model_prepare_frame(fv_host_model *m, const fv_bind *bind, const fv_run_precision *p, const char *frame,
+                                      fv_error *err);
 /* Copies each state output into its paired input (after a frame). */
 void fv_host_model_carry_state(fv_host_model *m);
 void fv_host_model_reset_state(fv_host_model *m);

@@ -572,10 +572,11 @@ def exr_frames_lacking_a_layer_of_the_wrong_size_or_type():
 
 
 @test
-def KNOWN_a_first_frame_of_a_size_the_model_cannot_take_is_named():
+def a_first_frame_of_a_size_the_model_cannot_take_is_named():
     """A 24x24 frame for rdae8 (sizes must be multiples of 16): the message
-    should name the frame; today it names the model ("input state_in.4:
-    dim height/16 needs a size that is a multiple of 16 (got 24)")."""
+    names the frame and its size, then the model's reason ("input state_in.4:
+    dim height/16 needs a size that is a multiple of 16 (got 24)"); it used to
+    name only the model."""
     e = env()
     c0, a0 = e["src"][0]
     pat = frames_dir("size_24", [(crop(c0, 24, 0, 0), a0)])
