@@ -224,6 +224,8 @@ static int run_npy_frames(fv_host_model *m, const fv_run_precision *prec, const 
 
 static int run_frames(fv_host_model *m, const fv_run_precision *prec, const char *precision, const char *pattern,
                       const char *out_dir, const char *dump_dir) {
+  fv_error err = {0};
+  if (fv_frames_check_unique_names(pattern, &err)) return fail(err.msg);
   glob_t gl;
   if (glob(pattern, GLOB_ONLYDIR, NULL, &gl) == 0 && gl.gl_pathc) {
     struct stat sb;
@@ -236,7 +238,6 @@ static int run_frames(fv_host_model *m, const fv_run_precision *prec, const char
   globfree(&gl);
   if (make_dir(out_dir)) return 1;
   frame_run r = {m, prec, out_dir, dump_dir, 0};
-  fv_error err = {0};
   size_t n = 0;
   if (fv_for_each_frame(pattern, run_one_frame, &r, &n, &err)) return fail(err.msg);
   printf("%zu frames, %.1f ms/frame (%s reference)\n", n, r.total_ms / (double)n, precision);

@@ -1,5 +1,7 @@
 #include <glob.h>
+#include <libgen.h>
 #include <stdio.h>
+#include <stdlib.h>
 #include <string.h>
 #include <sys/stat.h>
 #include <unistd.h>
@@ -34,6 +36,46 @@ fv_status fv_for_each_frame(const char *pattern, fv_frame_fn fn, void *user, siz
     st = fn(user, path, i, new_seq, &img, err);
     fv_exr_free(&img);
   }
+  globfree(&gl);
+  return st;
+}
+
+typedef struct named_frame {
+  const char *name, *path;
+  size_t index;
+} named_frame;
+
+static int by_name(const void *a, const void *b) {
+  const named_frame *x = a, *y = b;
+  int c = strcmp(x->name, y->name);
+  return c ? c : (x->index > y->index) - (x->index < y->index);
+}
+
+fv_status fv_frames_check_unique_names(const char *pattern, fv_error *err) {
+  glob_t gl;
+  if (glob(pattern, 0, NULL, &gl) != 0 || gl.gl_pathc < 2) {  /* no match: fv_for_each_frame says so */
+    globfree(&gl);
+    return FV_OK;
+  }
+  size_t n = gl.gl_pathc;
+  named_frame *f = calloc(n, sizeof *f);
+  char **copies = calloc(n, sizeof *copies);
+  fv_status st = f && copies ? FV_OK : fv_fail(err, FV_ERR_NOMEM, "%s: out of memory", pattern);
+  for (size_t i = 0; !st && i < n; i++) {
+    /* basename() as the writers use it: it may modify its argument */
+    if (!(copies[i] = strdup(gl.gl_pathv[i]))) st = fv_fail(err, FV_ERR_NOMEM, "%s: out of memory", pattern);
+    else f[i] = (named_frame){basename(copies[i]), gl.gl_pathv[i], i};
+  }
+  if (!st) {
+    /* sorted, not pairwise: sequences of 10,000 frames are run */
+    qsort(f, n, sizeof *f, by_name);
+    for (size_t i = 1; !st && i < n; i++)
+      if (!strcmp(f[i - 1].name, f[i].name))
+        st = fv_fail(err, FV_ERR_ARG, "%s and %s: both would write %s", f[i - 1].path, f[i].path, f[i].name);
+  }
+  for (size_t i = 0; copies && i < n; i++) free(copies[i]);
+  free(copies);
+  free(f);
   globfree(&gl);
   return st;
 }

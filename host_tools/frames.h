@@ -15,6 +15,11 @@ typedef fv_status (*fv_frame_fn)(void *user, const char *path, size_t index, int
  * of frames matched (may be NULL).  No match is an error naming the pattern. */
 fv_status fv_for_each_frame(const char *pattern, fv_frame_fn fn, void *user, size_t *count, fv_error *err);
 
+/* Commands that write OUT/<frame's base name> (run, baseline): an error
+ * naming two frames of the pattern that share a base name, whose outputs would
+ * overwrite each other. */
+fv_status fv_frames_check_unique_names(const char *pattern, fv_error *err);
+
 /* A progress bar on stderr, only when it is a terminal. */
 void fv_progress(const char *what, size_t done, size_t total);
 

@@ -587,18 +587,28 @@ def a_first_frame_of_a_size_the_model_cannot_take_is_named():
 
 
 @test
-def KNOWN_run_refuses_frames_whose_outputs_would_collide():
+def run_refuses_frames_whose_outputs_would_collide():
     """fovea run --frames 'root/*/*.exr' over two sequences whose frames share
-    names writes both to OUT/frame_000.exr: the second silently replaces the
-    first (exit 0).  fovea baseline refuses such a glob before writing
-    anything ("... both would write frame_000.exr"); run should too."""
+    names would write both to OUT/frame_000.exr, the second silently replacing
+    the first (it did, with exit 0).  Refused before anything is written, as
+    fovea baseline does ("... both would write frame_000.exr"); .npy frame
+    directories of one name likewise."""
     e = env()
     root = os.path.join(TMP, "collide")
     for s in ["a", "b"]:
         os.makedirs(os.path.join(root, s))
         shutil.copy(glob.glob(e["frames"])[0], os.path.join(root, s, "frame_000.exr"))
-    report(run_case("run", "two sequences, one frame name", ["frame_000.exr"], "both|twice|collide|same",
-                    frames=os.path.join(root, "*", "*.exr")))
+    probs = run_case("run", "two sequences, one frame name", ["frame_000.exr"], "both|twice|collide|same",
+                     frames=os.path.join(root, "*", "*.exr"))
+    # .npy frame directories (DIR/<frame>/<output>.npy) of one name in two sequences
+    for s in ["a", "b"]:
+        d = os.path.join(root, "npy", s, "f0")
+        os.makedirs(d)
+        for k, v in e["npy"].items():
+            shutil.copy(v, os.path.join(d, k + ".npy"))
+    probs += run_case("run", "two .npy sequences, one frame name", ["f0"], "both|twice|collide|same",
+                      frames=os.path.join(root, "npy", "*", "*"))
+    report(probs)
 
 
 @test
