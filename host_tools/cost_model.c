@@ -485,6 +485,12 @@ static fv_status one_event(jp *j, tparse *t) {
     j->p = at;
     return jfail(j, "args.step is not a layer index");
   }
+  /* converted to long long below: a value out of its range is undefined
+   * behaviour, not merely a wrong count (jnumber already refused non-finite) */
+  if (t->macs < 0 || t->macs >= 0x1p62 || t->macs != floor(t->macs)) {
+    j->p = at;
+    return jfail(j, "args.macs is not a count of MACs");
+  }
   int s = (int)t->step;
   if (s >= t->cap_steps) {
     int nc = t->cap_steps ? t->cap_steps : 64;

@@ -272,7 +272,10 @@ def bad_traces_fail_with_one_line():
         ("trailing.json", json.dumps(good) + " {}", "text after the end"),
         ("bad_step.json", json.dumps({"traceEvents": good["traceEvents"][:1] + [
             dict(good["traceEvents"][1], args={"step": -3})]}), "args.step"),
-    ]
+    ] + [  # converted to long long: out of range was undefined behaviour (UBSan: float-cast-overflow)
+        (f"bad_macs_{i}.json", json.dumps({"traceEvents": good["traceEvents"][:1] + [
+            dict(good["traceEvents"][1], args={"step": 0, "macs": m})]}), "args.macs")
+        for i, m in enumerate([1e308, -1, 2.0 ** 62, 1.5])]
     for name, text, words in cases:
         path = write(name, text)
         r = fovea("profile", path)
