@@ -1,4 +1,6 @@
 #include <errno.h>
+#include <float.h>
+#include <limits.h>
 #include <math.h>
 #include <openssl/evp.h>
 #include <stdio.h>
@@ -23,6 +25,15 @@ fv_status fv_file_sha256(const char *path, char hex[65], fv_error *err) {
   if (!ok) return fv_fail(err, FV_ERR_IO, "%s: cannot read to hash it", path);
   for (int i = 0; i < 32; i++) sprintf(hex + 2 * i, "%02x", md[i]);
   return FV_OK;
+}
+
+/* A whole number in [lo, hi], or -1 when it is none: atoi is undefined
+ * behaviour out of int's range. */
+static long whole(const char *s, long lo, long hi) {
+  char *e;
+  errno = 0;
+  long v = strtol(s, &e, 10);
+  return e == s || *e || errno || v < lo || v > hi ? -1 : v;
 }
 
 static const char *storage_name(fv_storage s) { return s == FV_STORE_S8 ? "s8" : s == FV_STORE_F16 ? "f16" : "f32"; }
@@ -83,7 +94,7 @@ fv_status fv_fvq_read(const char *path, fv_graph *g, fv_fvq_info *info, fv_stora
     int nf = sscanf(line, "%63s %1023s %63s %63s %7s", key, a, b, c, extra);
     if (nf <= 0 || key[0] == '#') continue;
     if (lineno == 1) {
-      if (strcmp(key, "fovea-qparams") || nf != 2 || (version = atoi(a)) != 1)
+      if (strcmp(key, "fovea-qparams") || nf != 2 || (version = (int)whole(a, 0, INT_MAX)) != 1)
         st = fv_fail(err, FV_ERR_FORMAT, "%s: not a Fovea quantization file (version 1)", path);
     } else if (!strcmp(key, "sha256") && nf == 2) {
       have_sha = 1;
@@ -93,7 +104,8 @@ fv_status fv_fvq_read(const char *path, fv_graph *g, fv_fvq_info *info, fv_stora
     } else if (!strcmp(key, "method") && nf == 2) {
       snprintf(info->method, sizeof info->method, "%.31s", a);
     } else if (!strcmp(key, "frames") && nf == 2) {
-      info->frames = atoi(a);
+      if ((info->frames = (int)whole(a, 0, INT_MAX)) < 0)
+        st = fv_fail(err, FV_ERR_FORMAT, "%s:%d: frames \"%.32s\": not a count", path, lineno, a);
     } else if (!strcmp(key, "precision") && nf == 2 && (!strcmp(a, "int8") || !strcmp(a, "mixed"))) {
       info->mixed = !strcmp(a, "mixed");
     } else if (!strcmp(key, "range") && nf == 4) {
@@ -101,7 +113,8 @@ fv_status fv_fvq_read(const char *path, fv_graph *g, fv_fvq_info *info, fv_stora
       char *e1, *e2;
       double lo = strtod(b, &e1), hi = strtod(c, &e2);
       if (t < 0) st = fv_fail(err, FV_ERR_FORMAT, "%s:%d: no tensor \"%s\" in %s", path, lineno, a, g->path);
-      else if (*e1 || *e2 || !isfinite(lo) || !isfinite(hi) || lo > hi)
+      /* stored as float: beyond FLT_MAX the conversion is undefined (C11 6.3.1.5) */
+      else if (*e1 || *e2 || !(fabs(lo) <= FLT_MAX) || !(fabs(hi) <= FLT_MAX) || lo > hi)
         st = fv_fail(err, FV_ERR_FORMAT, "%s:%d: bad range for \"%s\"", path, lineno, a);
       else g->tensors[t].q.has_range = 1, g->tensors[t].q.lo = (float)lo, g->tensors[t].q.hi = (float)hi;
     } else if (!strcmp(key, "node") && nf == 3) {
