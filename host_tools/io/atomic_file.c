@@ -1,8 +1,13 @@
+#include <dirent.h>
 #include <errno.h>
 #include <fcntl.h>
+#include <ftw.h>
+#include <limits.h>
 #include <stdatomic.h>
 #include <stdio.h>
+#include <stdlib.h>
 #include <string.h>
+#include <sys/stat.h>
 #include <unistd.h>
 
 #include "atomic_file.h"
@@ -131,4 +136,136 @@ fv_status fv_atomic_rename(const char *tmp, const char *path, fv_error *err) {
   }
   sync_dir(path);
   return FV_OK;
+}
+
+/* --- directories ------------------------------------------------------------------ */
+
+static int remove_one(const char *path, const struct stat *sb, int flag, struct FTW *ftw) {
+  (void)sb, (void)flag, (void)ftw;
+  return remove(path);
+}
+
+/* FTW_PHYS: a symlink inside is removed, never followed. */
+static int remove_tree(const char *path) { return nftw(path, remove_one, 16, FTW_DEPTH | FTW_PHYS); }
+
+static int is_empty_dir(const char *path) {
+  DIR *dp = opendir(path);
+  if (!dp) return 0;
+  struct dirent *de;
+  int empty = 1;
+  while (empty && (de = readdir(dp)))
+    empty = !strcmp(de->d_name, ".") || !strcmp(de->d_name, "..");
+  closedir(dp);
+  return empty;
+}
+
+/* mkdir -p of the directories above path. */
+static fv_status make_parents(const char *path, fv_error *err) {
+  char buf[4096];
+  snprintf(buf, sizeof buf, "%s", path);
+  for (char *p = buf + 1; *p; p++)
+    if (*p == '/') {
+      *p = 0;
+      if (mkdir(buf, 0777) && errno != EEXIST) return fv_fail(err, FV_ERR_IO, "%s: cannot create: %s", buf, strerror(errno));
+      *p = '/';
+    }
+  return FV_OK;
+}
+
+fv_status fv_atomic_dir_open(fv_atomic_dir *d, const char *path, int (*replaceable)(const char *dir), fv_error *err) {
+  d->path[0] = d->target[0] = d->tmp_path[0] = '\0';
+  size_t len = strlen(path);
+  while (len > 1 && path[len - 1] == '/') len--;  /* "out/" is out */
+  if (len == 0 || len >= sizeof d->path) return fv_fail(err, FV_ERR_ARG, "%.64s: not a usable output path", path);
+  memcpy(d->path, path, len);
+  d->path[len] = '\0';
+  struct stat sb;
+  if (stat(d->path, &sb) == 0) {
+    if (!S_ISDIR(sb.st_mode))
+      return fv_fail(err, FV_ERR_IO, "%s: cannot create the output directory: not a directory", d->path);
+    if (!is_empty_dir(d->path) && !(replaceable && replaceable(d->path)))
+      return fv_fail(err, FV_ERR_ARG, "%s: holds other files, not an earlier output: not replaced (give a new or empty directory)",
+                     d->path);
+    char real[PATH_MAX];
+    if (!realpath(d->path, real) || strlen(real) >= sizeof d->target)
+      return fv_fail(err, FV_ERR_IO, "%s: cannot resolve: %s", d->path, strerror(errno));
+    strcpy(d->target, real);
+  } else if (errno == ENOENT) {
+    snprintf(d->target, sizeof d->target, "%s", d->path);
+    fv_status st = make_parents(d->target, err);
+    if (st) return st;
+  } else {
+    return fv_fail(err, FV_ERR_IO, "%s: %s", d->path, strerror(errno));
+  }
+  /* beside the target, so the final rename stays on one file system */
+  for (int tries = 0; tries < 100; tries++) {
+    fv_atomic_tmp_name(d->target, d->tmp_path, sizeof d->tmp_path);
+    if (!d->tmp_path[0]) return fv_fail(err, FV_ERR_ARG, "%s: path too long", d->path);
+    if (mkdir(d->tmp_path, 0777) == 0) return FV_OK;
+    if (errno != EEXIST) break;
+  }
+  int e = errno;
+  d->tmp_path[0] = '\0';
+  return fv_fail(err, FV_ERR_IO, "%s: cannot create a temporary directory beside it: %s", d->path, strerror(e));
+}
+
+fv_status fv_atomic_dir_commit(fv_atomic_dir *d, fv_error *err) {
+  if (!d->tmp_path[0]) return fv_fail(err, FV_ERR_ARG, "%s: no temporary directory", d->path);
+  /* the files were written without fsync: make them durable before they
+   * become visible under the final name */
+  int fd = open(d->tmp_path, O_RDONLY | O_DIRECTORY | O_CLOEXEC);
+  if (fd < 0 || syncfs(fd) != 0) {
+    int e = errno;
+    if (fd >= 0) close(fd);
+    fv_atomic_dir_abort(d);
+    return fv_fail(err, FV_ERR_IO, "%s: sync failed: %s", d->path, strerror(e));
+  }
+  close(fd);
+  struct stat sb;
+  if (lstat(d->target, &sb) != 0) {  /* nothing to replace */
+    if (rename(d->tmp_path, d->target) != 0) {
+      int e = errno;
+      fv_atomic_dir_abort(d);
+      return fv_fail(err, FV_ERR_IO, "%s: cannot rename the temporary directory into place: %s", d->path, strerror(e));
+    }
+    d->tmp_path[0] = '\0';
+    sync_dir(d->target);
+    return FV_OK;
+  }
+  chmod(d->tmp_path, sb.st_mode & 07777);  /* the replaced directory's permissions */
+  /* one atomic step where the file system allows it: no moment without a
+   * complete directory under the name */
+  if (renameat2(AT_FDCWD, d->tmp_path, AT_FDCWD, d->target, RENAME_EXCHANGE) != 0) {
+    if (errno != EINVAL && errno != ENOSYS && errno != ENOTSUP) {
+      int e = errno;
+      fv_atomic_dir_abort(d);
+      return fv_fail(err, FV_ERR_IO, "%s: cannot replace it: %s", d->path, strerror(e));
+    }
+    /* no exchange here: the old one aside, the new one in, the old one back on failure */
+    char old[4096];
+    fv_atomic_tmp_name(d->target, old, sizeof old);
+    if (!old[0] || rename(d->target, old) != 0) {
+      int e = old[0] ? errno : ENAMETOOLONG;
+      fv_atomic_dir_abort(d);
+      return fv_fail(err, FV_ERR_IO, "%s: cannot move it aside to replace it: %s", d->path, strerror(e));
+    }
+    if (rename(d->tmp_path, d->target) != 0) {
+      int e = errno;
+      rename(old, d->target);
+      fv_atomic_dir_abort(d);
+      return fv_fail(err, FV_ERR_IO, "%s: cannot rename the temporary directory into place: %s", d->path, strerror(e));
+    }
+    snprintf(d->tmp_path, sizeof d->tmp_path, "%s", old);
+  }
+  sync_dir(d->target);
+  /* tmp_path now holds the old directory: the new one is in place whatever happens here */
+  if (remove_tree(d->tmp_path) != 0)
+    fprintf(stderr, "warning: %s: the previous output was left at %s: %s\n", d->path, d->tmp_path, strerror(errno));
+  d->tmp_path[0] = '\0';
+  return FV_OK;
+}
+
+void fv_atomic_dir_abort(fv_atomic_dir *d) {
+  if (d->tmp_path[0]) remove_tree(d->tmp_path);
+  d->tmp_path[0] = '\0';
 }

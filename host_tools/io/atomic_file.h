@@ -27,4 +27,22 @@ void fv_atomic_tmp_name(const char *path, char *tmp, size_t tmp_size);
 /* Renames tmp over path, removing tmp if that fails. */
 fv_status fv_atomic_rename(const char *tmp, const char *path, fv_error *err);
 
+/* A whole directory, written the same way: into a sibling temporary
+ * directory, which commit puts in place of `path` (swapping it atomically with
+ * an existing one, which is then removed).  A failure before commit leaves
+ * `path` as it was, absent or not.  An existing `path` is replaced only when
+ * it is empty or `replaceable` says it holds an earlier output (e.g. a marker
+ * file): never a directory of someone else's files.  A symlink to a directory
+ * keeps pointing at the new one. */
+typedef struct fv_atomic_dir {
+  char path[4096];      /* as given, for messages */
+  char target[4096];    /* what is replaced: path with symlinks resolved */
+  char tmp_path[4096];  /* write here */
+} fv_atomic_dir;
+
+fv_status fv_atomic_dir_open(fv_atomic_dir *d, const char *path, int (*replaceable)(const char *dir), fv_error *err);
+fv_status fv_atomic_dir_commit(fv_atomic_dir *d, fv_error *err);
+/* Removes the temporary directory and everything in it. */
+void fv_atomic_dir_abort(fv_atomic_dir *d);
+
 #endif

@@ -668,24 +668,57 @@ def full_disk_as_a_file_size_limit():
     env()
     probs = []
     for cmd, limit in FSIZE.items():
-        if cmd == "compile":
-            continue  # KNOWN_compile_leaves_a_mixed_directory_when_a_write_fails
         probs += run_case(cmd, f"file size limit {limit}", ["{out}"], "write|too large|EFBIG|failed",
                           preexec=fsize_limit(limit))
     report(probs)
 
 
 @test
-def KNOWN_compile_leaves_a_mixed_directory_when_a_write_fails():
-    """fovea compile writes model.c, weights.c, ... one by one into DIR (each
-    through a temporary name): when a later file fails, DIR holds the new
-    model.c beside the old weights.c, and `make -C DIR` builds a model whose
-    code and weights do not belong together.  Checked by compiling rdae16 over
-    an existing rdae8 output with RLIMIT_FSIZE between the sizes of model.c and
-    weights.c."""
+def compile_leaves_no_mixed_directory_when_a_write_fails():
+    """fovea compile wrote model.c, weights.c, ... one by one into DIR: when a
+    later file failed, DIR held the new model.c beside the old weights.c, and
+    `make -C DIR` built a model whose code and weights did not belong
+    together.  Now it writes a sibling temporary directory and swaps it in.
+    Checked by compiling rdae16 over an existing rdae8 output with
+    RLIMIT_FSIZE between the sizes of model.c and weights.c."""
     e = env()
     report(run_case("compile", "rdae16 over rdae8, file size limit 60 KiB", ["weights.c"], "write|too large|failed",
                     preexec=fsize_limit(FSIZE["compile"]), model=e["rdae16"], q=e["q16"]))
+
+
+@test
+def compile_replaces_an_earlier_output_whole():
+    """A second compile replaces DIR whole: files of the earlier one it does
+    not write (a stale kernel, `make -C DIR` products) are gone; through a
+    symlink, the link stays and its target is replaced; a directory holding
+    files that are not an earlier output is refused, untouched."""
+    e = env()
+    probs = []
+    d = os.path.join(TMP, "recompile")
+    sh([FOVEA, *argv("compile", out=d)])
+    stale = os.path.join(d, "fovea", "kernels", "stale_kernel.c")
+    open(stale, "w").write("/* from an earlier compile */\n")
+    sh([FOVEA, *argv("compile", out=d, model=e["rdae16"], q=e["q16"])])
+    if os.path.exists(stale):
+        probs.append("a file of the earlier output survived the new compile")
+    if "rdae16" not in open(os.path.join(d, "model.h")).readline():
+        probs.append("model.h is not the new model's")
+    link = os.path.join(TMP, "recompile_link")
+    os.symlink(d, link)
+    sh([FOVEA, *argv("compile", out=link)])
+    if not os.path.islink(link) or "rdae8" not in open(os.path.join(d, "model.h")).readline():
+        probs.append("compile through a symlink: the link was replaced or its target not updated")
+    if temporaries(TMP):
+        probs.append(f"temporaries left: {temporaries(TMP)}")
+    foreign = os.path.join(TMP, "not_an_output")
+    os.makedirs(foreign)
+    open(os.path.join(foreign, "notes.txt"), "w").write("mine\n")
+    before = snapshot(foreign)
+    r = fovea(*argv("compile", out=foreign))
+    probs += check_failure(r, ["not_an_output"], "compile [over a directory of other files]", "not replaced|other files")
+    if snapshot(foreign) != before:
+        probs.append("compile [over a directory of other files]: it changed")
+    report(probs)
 
 
 @test
@@ -713,17 +746,18 @@ def generated_runner_full_disk_keeps_the_existing_output():
 
 @test
 def full_disk_as_a_full_tmpfs():
-    """A 256 KiB tmpfs holding the existing outputs, then filled: ENOSPC."""
+    """A 4 MiB tmpfs holding the existing outputs (compile's is 1.5 MiB), then
+    filled: ENOSPC."""
     env()
     mnt = os.path.join(TMP, "tmpfs")
     os.makedirs(mnt)
-    r = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=256k", "tmpfs", mnt], capture_output=True, text=True)
+    r = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=4m", "tmpfs", mnt], capture_output=True, text=True)
     if r.returncode:
         print(f"  (cannot mount a tmpfs here: {r.stderr.strip()}; only RLIMIT_FSIZE is tested)")
         return
     probs = []
     try:
-        for cmd in ["run", "run_npy", "calibrate", "compare", "baseline"]:
+        for cmd in ["run", "run_npy", "calibrate", "compare", "baseline", "compile"]:
             target = os.path.join(mnt, cmd + ("_out.fvq" if cmd == "calibrate" else "_out.csv" if cmd == "compare" else "_out"))
             src = os.path.join(TMP, "good", cmd)
             (shutil.copytree if os.path.isdir(src) else shutil.copy2)(src, target)
