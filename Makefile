@@ -145,9 +145,10 @@ dataset:
 	@scripts/deps.sh dataset
 	@host_tools/datagen/make_dataset.sh
 
-# libFuzzer targets for every parser, FUZZ_SECONDS each (docs/robustness.md).
+# libFuzzer targets for every parser, FUZZ_SECONDS each, one after another
+# (docs/robustness.md); `all` first: the .fvq seeds are calibrated with fovea.
 FUZZ_SECONDS ?= 60
-fuzz: deps
+fuzz: deps all
 	@FUZZ_SECONDS=$(FUZZ_SECONDS) scripts/fuzz.sh
 
 demo: deps all

@@ -15,9 +15,11 @@
 #   FUZZ_TARGETS="onnx exr"          a subset (names without fuzz_)
 #   FUZZ_JOBS=N                      parallel build jobs (default 2)
 #
-# A crash leaves build/fuzz/artifacts/<target>/crash-*; minimise it with
-#   build/fuzz/fuzz_<target> -minimize_crash=1 -runs=20000 -exact_artifact_path=min FILE
-# and commit `min` as tests/fuzz/regressions/<target>/<what>.  Regressions of
+# A crash leaves build/fuzz/artifacts/<target>/crash-* (or leak-*); the long mode
+# minimises each new one into build/fuzz/found/<target>/ (by hand:
+#   build/fuzz/fuzz_<target> -minimize_crash=1 -runs=20000 -exact_artifact_path=min FILE)
+# and prints it: commit it as tests/fuzz/regressions/<target>/<what it shows>,
+# which the short mode (make test) then replays every time.  Regressions of
 # bugs not yet fixed are named KNOWN-*: the short mode runs them and prints
 # "[  KNOWN   ]" when they still fail, without counting a failure (rename the
 # file once the bug is fixed).
@@ -75,6 +77,27 @@ options() {  # target -> libFuzzer options common to both modes
 export ASAN_OPTIONS=${ASAN_OPTIONS:-detect_leaks=1:allocator_may_return_null=1:abort_on_error=0}
 export UBSAN_OPTIONS=${UBSAN_OPTIONS:-print_stacktrace=1:halt_on_error=1}
 
+# The artifacts a long run added (after the first `skip` of the sorted listing
+# taken before it), each minimised into $OUT/found/<target>/ to be committed as
+# a regression input.  Timeouts and OOMs are listed, not minimised.
+promote() {  # target binary skip
+  local t=$1 bin=$2 skip=$3 a m
+  mkdir -p $OUT/found/$t
+  # shellcheck disable=SC2012
+  for a in $(ls -tr $OUT/artifacts/$t | tail -n +$((skip + 1))); do
+    m=$OUT/found/$t/$a
+    case $a in
+      crash-*|leak-*)
+        # shellcheck disable=SC2046
+        $bin $(options $t) -minimize_crash=1 -max_total_time=120 -exact_artifact_path=$m $OUT/artifacts/$t/$a \
+          >$OUT/logs/$t/minimize-$a.log 2>&1
+        [ -s $m ] || cp $OUT/artifacts/$t/$a $m ;;
+      *) cp $OUT/artifacts/$t/$a $m ;;
+    esac
+    echo "fuzz: $t: $m ($(wc -c <$m) bytes): commit as tests/fuzz/regressions/$t/<what it shows>"
+  done
+}
+
 # --- per target ---------------------------------------------------------------------
 declare -A RESULT
 for t in $TARGETS; do
@@ -128,6 +151,7 @@ for t in $TARGETS; do
     rc=$?
     if [ $rc -ne 0 ]; then
       grep -E "ERROR|runtime error|invariant|Test unit written" $log/brief.log | tail -4
+      echo "fuzz: minimise the input it wrote and commit it as tests/fuzz/regressions/$t/<what it shows> (see the top of $0)"
       fail "fuzz_${t}_brief" "exit $rc, log $log/brief.log"
     else
       pass "fuzz_${t}_brief ($(grep -Eo 'cov: [0-9]+ ft: [0-9]+' $log/brief.log | tail -1))"
@@ -155,6 +179,7 @@ for t in $TARGETS; do
     RESULT[$t]="${execs:-?} ${eps:-?} ${cov:-?} ${ft:-?} ${corp:-?} ${crashes:-?}"
     if [ "$new" -gt 0 ]; then
       grep -E "ERROR: |runtime error|invariant" $log/long.log | sort | uniq -c | sort -rn | head -5
+      promote $t $bin "$before"
       fail "fuzz_$t" "$new new inputs in $OUT/artifacts/$t/"
     else
       pass "fuzz_$t"

@@ -40,6 +40,9 @@ fi
 for t in tests/py/test_*.py; do
   [ -f "$t" ] && run_suite "py/${t##*/}" /usr/bin/python3 "$t" ${san:+--sanitize}
 done
+# libFuzzer (clang, ASan+UBSan of their own, so not again under SANITIZE): seeds,
+# every committed regression input, a brief deterministic run per target
+[ -z "$san" ] && run_suite fuzz/short scripts/fuzz.sh --short
 [ ${#failed_suites[@]} -gt 0 ] && echo "failed suites: ${failed_suites[*]} (logs in $log/)"
 echo "$total_pass passed, $total_fail failed"
 [ "$total_fail" -eq 0 ]
