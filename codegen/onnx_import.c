@@ -1,6 +1,7 @@
 /* ONNX -> IR.  protobuf-c decodes the file against onnx.proto; this file maps
  * what it finds onto the operator table and rejects what Fovea cannot run. */
 #include <errno.h>
+#include <limits.h>
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -140,9 +141,19 @@ static int intern(fv_graph *g, const char *name) {
   return t >= 0 ? t : fv_graph_add_tensor(g, name);
 }
 
+/* An int64 attribute value into an int: 0 when it does not fit, so that
+ * 2^32 + 1 is refused rather than read as 1. */
+static int fits_int(int64_t v, int *dst) {
+  if (v < INT_MIN || v > INT_MAX) return 0;
+  *dst = (int)v;
+  return 1;
+}
+
+/* The first max values; -1 when one of them does not fit an int. */
 static int attr_ints(const Onnx__AttributeProto *a, int *dst, int max) {
   int n = (int)(a->n_ints < (size_t)max ? a->n_ints : (size_t)max);
-  for (int i = 0; i < n; i++) dst[i] = (int)a->ints[i];
+  for (int i = 0; i < n; i++)
+    if (!fits_int(a->ints[i], &dst[i])) return -1;
   return n;
 }
 
@@ -176,9 +187,9 @@ static fv_status node_attrs(const fv_graph *g, const Onnx__NodeProto *np, fv_nod
     else if (!strcmp(k, "dilations")) ok = attr_ints(a, at->dilation, 2) == 2 && a->n_ints == 2;
     else if (!strcmp(k, "pads") && (n->op == FV_OP_CONV || n->op == FV_OP_MAXPOOL || n->op == FV_OP_AVGPOOL))
       ok = (npads = attr_ints(a, pads, 8)) == 4 && a->n_ints == 4;
-    else if (!strcmp(k, "group")) at->group = (int)a->i;
-    else if (!strcmp(k, "ceil_mode")) at->ceil_mode = (int)a->i;
-    else if (!strcmp(k, "count_include_pad")) at->count_include_pad = (int)a->i;
+    else if (!strcmp(k, "group")) ok = fits_int(a->i, &at->group);
+    else if (!strcmp(k, "ceil_mode")) ok = fits_int(a->i, &at->ceil_mode);
+    else if (!strcmp(k, "count_include_pad")) ok = fits_int(a->i, &at->count_include_pad);
     else if (!strcmp(k, "storage_order")) ok = a->i == 0;
     else if (!strcmp(k, "auto_pad")) ok = str_is(a, "NOTSET") || str_is(a, "VALID");
     else if (!strcmp(k, "alpha")) at->alpha = a->f;
@@ -188,10 +199,10 @@ static fv_status node_attrs(const fv_graph *g, const Onnx__NodeProto *np, fv_nod
              !strcmp(k, "ratio")) ok = !(!strcmp(k, "training_mode") && a->i);
     else if (!strcmp(k, "min") && n->op == FV_OP_CLIP) at->alpha = a->f;
     else if (!strcmp(k, "max") && n->op == FV_OP_CLIP) at->beta = a->f;
-    else if (!strcmp(k, "axis")) at->axis = (int)a->i;
+    else if (!strcmp(k, "axis")) ok = fits_int(a->i, &at->axis);
     else if (!strcmp(k, "fmod")) ok = a->i == 0;
-    else if (!strcmp(k, "blocksize")) at->block = (int)a->i;
-    else if (!strcmp(k, "perm")) at->num_perm = attr_ints(a, at->perm, FV_IR_MAX_RANK);
+    else if (!strcmp(k, "blocksize")) ok = fits_int(a->i, &at->block);
+    else if (!strcmp(k, "perm")) ok = (at->num_perm = attr_ints(a, at->perm, FV_IR_MAX_RANK)) >= 0;
     else if (!strcmp(k, "to")) at->to_dtype = a->i;
     else if (!strcmp(k, "axes") || !strcmp(k, "starts") || !strcmp(k, "ends")) {
       /* opset < 10 Slice and opset < 13 Squeeze/Unsqueeze carry these as attributes */
@@ -253,18 +264,18 @@ static fv_status add_constant(fv_graph *g, const Onnx__NodeProto *np, fv_error *
   if (t < 0) return fv_fail(err, FV_ERR_NOMEM, "%s: out of memory", g->path);
   fv_tensor *ct = &g->tensors[t];
   const Onnx__AttributeProto *a = np->attribute[0];
+  const char *k = a->name ? a->name : "";  /* optional in the proto: a nameless one is NULL */
   char what[300];
   snprintf(what, sizeof what, "node \"%s\" (Constant)", np->name ? np->name : "");
   /* as for other nodes: a second definition would replace (and leak) the first */
   if (ct->producer >= 0 || ct->data || ct->rank >= 0)
     return fv_fail(err, FV_ERR_FORMAT, "%s: %s: tensor \"%s\" is produced twice", g->path, what, np->output[0]);
-  if (!strcmp(a->name, "value") && a->t) return tensor_data(g->path, what, a->t, ct, err);
-  size_t n = !strcmp(a->name, "value_floats") ? a->n_floats : !strcmp(a->name, "value_ints") ? a->n_ints : 1;
-  int is_float = !strcmp(a->name, "value_float") || !strcmp(a->name, "value_floats");
-  if (!is_float && strcmp(a->name, "value_int") && strcmp(a->name, "value_ints"))
-    return fv_fail(err, FV_ERR_UNSUPPORTED, "%s: %s: attribute %s is not supported", g->path, what,
-                   a->name);
-  ct->rank = a->name[strlen(a->name) - 1] == 's' ? 1 : 0; /* value_floats, value_ints */
+  if (!strcmp(k, "value") && a->t) return tensor_data(g->path, what, a->t, ct, err);
+  size_t n = !strcmp(k, "value_floats") ? a->n_floats : !strcmp(k, "value_ints") ? a->n_ints : 1;
+  int is_float = !strcmp(k, "value_float") || !strcmp(k, "value_floats");
+  if (!is_float && strcmp(k, "value_int") && strcmp(k, "value_ints"))
+    return fv_fail(err, FV_ERR_UNSUPPORTED, "%s: %s: attribute \"%s\" is not supported", g->path, what, k);
+  ct->rank = k[strlen(k) - 1] == 's' ? 1 : 0; /* value_floats, value_ints */
   ct->dims[0] = (int64_t)n;
   ct->dtype = is_float ? FV_DTYPE_FLOAT32 : FV_DTYPE_INT64;
   ct->data = malloc((n ? n : 1) * 8);

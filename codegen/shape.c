@@ -191,6 +191,9 @@ static fv_status infer_pool(fv_graph *g, fv_node *n, fv_error *err) {
   if (x->rank != 4) return NODE_FAIL(FV_ERR_UNSUPPORTED, "input must be 4-D NCHW");
   if (at->kernel[0] < 1 || at->kernel[1] < 1) return NODE_FAIL(FV_ERR_UNSUPPORTED, "kernel_shape is required");
   if (at->dilation[0] != 1 || at->dilation[1] != 1) return NODE_FAIL(FV_ERR_UNSUPPORTED, "dilated pooling");
+  /* divided by below */
+  if (at->stride[0] < 1 || at->stride[1] < 1)
+    return NODE_FAIL(FV_ERR_FORMAT, "strides %dx%d (must be >= 1)", at->stride[0], at->stride[1]);
   int64_t d[4] = {x->dims[0], x->dims[1], 0, 0};
   for (int i = 0; i < 2; i++) {
     int64_t in = x->dims[2 + i], span = in + at->pads[i] + at->pads[2 + i] - at->kernel[i], st = at->stride[i];
