@@ -18,7 +18,7 @@
 # A crash leaves build/fuzz/artifacts/<target>/crash-* (or leak-*); the long mode
 # minimises each new one into build/fuzz/found/<target>/ (by hand:
 #   build/fuzz/fuzz_<target> -minimize_crash=1 -runs=20000 -exact_artifact_path=min FILE)
-# and prints it: commit it as tests/fuzz/regressions/<target>/<what it shows>,
+# (30 s each) and prints it: commit it as tests/fuzz/regressions/<target>/<what it shows>,
 # which the short mode (make test) then replays every time.  Regressions of
 # bugs not yet fixed are named KNOWN-*: the short mode runs them and prints
 # "[  KNOWN   ]" when they still fail, without counting a failure (rename the
@@ -89,7 +89,7 @@ promote() {  # target binary skip
     case $a in
       crash-*|leak-*)
         # shellcheck disable=SC2046
-        $bin $(options $t) -minimize_crash=1 -max_total_time=120 -exact_artifact_path=$m $OUT/artifacts/$t/$a \
+        $bin $(options $t) -minimize_crash=1 -max_total_time=30 -exact_artifact_path=$m $OUT/artifacts/$t/$a \
           >$OUT/logs/$t/minimize-$a.log 2>&1
         [ -s $m ] || cp $OUT/artifacts/$t/$a $m ;;
       *) cp $OUT/artifacts/$t/$a $m ;;
