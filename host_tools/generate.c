@@ -87,6 +87,7 @@ static const char *generate_usage =
     "  Writes DIR/: model.c and model.h (the fv_model of include/fovea/model.h), weights.c (aligned\n"
     "  const arrays), the runtime kernels the model calls (DIR/fovea/), model_run.c (a runner with\n"
     "  the I/O of fovea run) and a Makefile honouring CROSS_COMPILE: `make -C DIR`.\n"
+    "  DIR is replaced whole, atomically, and must be new, empty or an earlier output of fovea compile.\n"
     "  --precision P  as fovea run; int8 and mixed need --qparams from fovea calibrate\n"
     "  --board B      board profile boards/B.mk (default host): compiler flags in the Makefile\n"
     "  --size WxH     frame size the code is generated for (default 1280x720)\n";
