@@ -186,7 +186,7 @@ static fv_status run_one_frame(void *user, const char *path, size_t index, int n
   fv_status st = FV_OK;
   if (!r->m->prepared) {
     fv_bind bind = {.height = img->height, .width = img->width};
-    st = fv_host_model_prepare_as(r->m, &bind, r->prec, err);
+    st = fv_host_model_prepare_frame(r->m, &bind, r->prec, path, err);
   }
   if (!st && new_sequence) fv_host_model_reset_state(r->m);
   if (!st) st = fv_host_model_bind_frame(r->m, path, img, err);
@@ -224,6 +224,8 @@ static int run_npy_frames(fv_host_model *m, const fv_run_precision *prec, const 
 
 static int run_frames(fv_host_model *m, const fv_run_precision *prec, const char *precision, const char *pattern,
                       const char *out_dir, const char *dump_dir) {
+  fv_error err = {0};
+  if (fv_frames_check_unique_names(pattern, &err)) return fail(err.msg);
   glob_t gl;
   if (glob(pattern, GLOB_ONLYDIR, NULL, &gl) == 0 && gl.gl_pathc) {
     struct stat sb;
@@ -236,7 +238,6 @@ static int run_frames(fv_host_model *m, const fv_run_precision *prec, const char
   globfree(&gl);
   if (make_dir(out_dir)) return 1;
   frame_run r = {m, prec, out_dir, dump_dir, 0};
-  fv_error err = {0};
   size_t n = 0;
   if (fv_for_each_frame(pattern, run_one_frame, &r, &n, &err)) return fail(err.msg);
   printf("%zu frames, %.1f ms/frame (%s reference)\n", n, r.total_ms / (double)n, precision);

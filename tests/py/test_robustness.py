@@ -572,10 +572,11 @@ def exr_frames_lacking_a_layer_of_the_wrong_size_or_type():
 
 
 @test
-def KNOWN_a_first_frame_of_a_size_the_model_cannot_take_is_named():
+def a_first_frame_of_a_size_the_model_cannot_take_is_named():
     """A 24x24 frame for rdae8 (sizes must be multiples of 16): the message
-    should name the frame; today it names the model ("input state_in.4:
-    dim height/16 needs a size that is a multiple of 16 (got 24)")."""
+    names the frame and its size, then the model's reason ("input state_in.4:
+    dim height/16 needs a size that is a multiple of 16 (got 24)"); it used to
+    name only the model."""
     e = env()
     c0, a0 = e["src"][0]
     pat = frames_dir("size_24", [(crop(c0, 24, 0, 0), a0)])
@@ -586,18 +587,28 @@ def KNOWN_a_first_frame_of_a_size_the_model_cannot_take_is_named():
 
 
 @test
-def KNOWN_run_refuses_frames_whose_outputs_would_collide():
+def run_refuses_frames_whose_outputs_would_collide():
     """fovea run --frames 'root/*/*.exr' over two sequences whose frames share
-    names writes both to OUT/frame_000.exr: the second silently replaces the
-    first (exit 0).  fovea baseline refuses such a glob before writing
-    anything ("... both would write frame_000.exr"); run should too."""
+    names would write both to OUT/frame_000.exr, the second silently replacing
+    the first (it did, with exit 0).  Refused before anything is written, as
+    fovea baseline does ("... both would write frame_000.exr"); .npy frame
+    directories of one name likewise."""
     e = env()
     root = os.path.join(TMP, "collide")
     for s in ["a", "b"]:
         os.makedirs(os.path.join(root, s))
         shutil.copy(glob.glob(e["frames"])[0], os.path.join(root, s, "frame_000.exr"))
-    report(run_case("run", "two sequences, one frame name", ["frame_000.exr"], "both|twice|collide|same",
-                    frames=os.path.join(root, "*", "*.exr")))
+    probs = run_case("run", "two sequences, one frame name", ["frame_000.exr"], "both|twice|collide|same",
+                     frames=os.path.join(root, "*", "*.exr"))
+    # .npy frame directories (DIR/<frame>/<output>.npy) of one name in two sequences
+    for s in ["a", "b"]:
+        d = os.path.join(root, "npy", s, "f0")
+        os.makedirs(d)
+        for k, v in e["npy"].items():
+            shutil.copy(v, os.path.join(d, k + ".npy"))
+    probs += run_case("run", "two .npy sequences, one frame name", ["f0"], "both|twice|collide|same",
+                      frames=os.path.join(root, "npy", "*", "*"))
+    report(probs)
 
 
 @test
@@ -657,24 +668,57 @@ def full_disk_as_a_file_size_limit():
     env()
     probs = []
     for cmd, limit in FSIZE.items():
-        if cmd == "compile":
-            continue  # KNOWN_compile_leaves_a_mixed_directory_when_a_write_fails
         probs += run_case(cmd, f"file size limit {limit}", ["{out}"], "write|too large|EFBIG|failed",
                           preexec=fsize_limit(limit))
     report(probs)
 
 
 @test
-def KNOWN_compile_leaves_a_mixed_directory_when_a_write_fails():
-    """fovea compile writes model.c, weights.c, ... one by one into DIR (each
-    through a temporary name): when a later file fails, DIR holds the new
-    model.c beside the old weights.c, and `make -C DIR` builds a model whose
-    code and weights do not belong together.  Checked by compiling rdae16 over
-    an existing rdae8 output with RLIMIT_FSIZE between the sizes of model.c and
-    weights.c."""
+def compile_leaves_no_mixed_directory_when_a_write_fails():
+    """fovea compile wrote model.c, weights.c, ... one by one into DIR: when a
+    later file failed, DIR held the new model.c beside the old weights.c, and
+    `make -C DIR` built a model whose code and weights did not belong
+    together.  Now it writes a sibling temporary directory and swaps it in.
+    Checked by compiling rdae16 over an existing rdae8 output with
+    RLIMIT_FSIZE between the sizes of model.c and weights.c."""
     e = env()
     report(run_case("compile", "rdae16 over rdae8, file size limit 60 KiB", ["weights.c"], "write|too large|failed",
                     preexec=fsize_limit(FSIZE["compile"]), model=e["rdae16"], q=e["q16"]))
+
+
+@test
+def compile_replaces_an_earlier_output_whole():
+    """A second compile replaces DIR whole: files of the earlier one it does
+    not write (a stale kernel, `make -C DIR` products) are gone; through a
+    symlink, the link stays and its target is replaced; a directory holding
+    files that are not an earlier output is refused, untouched."""
+    e = env()
+    probs = []
+    d = os.path.join(TMP, "recompile")
+    sh([FOVEA, *argv("compile", out=d)])
+    stale = os.path.join(d, "fovea", "kernels", "stale_kernel.c")
+    open(stale, "w").write("/* from an earlier compile */\n")
+    sh([FOVEA, *argv("compile", out=d, model=e["rdae16"], q=e["q16"])])
+    if os.path.exists(stale):
+        probs.append("a file of the earlier output survived the new compile")
+    if "rdae16" not in open(os.path.join(d, "model.h")).readline():
+        probs.append("model.h is not the new model's")
+    link = os.path.join(TMP, "recompile_link")
+    os.symlink(d, link)
+    sh([FOVEA, *argv("compile", out=link)])
+    if not os.path.islink(link) or "rdae8" not in open(os.path.join(d, "model.h")).readline():
+        probs.append("compile through a symlink: the link was replaced or its target not updated")
+    if temporaries(TMP):
+        probs.append(f"temporaries left: {temporaries(TMP)}")
+    foreign = os.path.join(TMP, "not_an_output")
+    os.makedirs(foreign)
+    open(os.path.join(foreign, "notes.txt"), "w").write("mine\n")
+    before = snapshot(foreign)
+    r = fovea(*argv("compile", out=foreign))
+    probs += check_failure(r, ["not_an_output"], "compile [over a directory of other files]", "not replaced|other files")
+    if snapshot(foreign) != before:
+        probs.append("compile [over a directory of other files]: it changed")
+    report(probs)
 
 
 @test
@@ -702,17 +746,18 @@ def generated_runner_full_disk_keeps_the_existing_output():
 
 @test
 def full_disk_as_a_full_tmpfs():
-    """A 256 KiB tmpfs holding the existing outputs, then filled: ENOSPC."""
+    """A 4 MiB tmpfs holding the existing outputs (compile's is 1.5 MiB), then
+    filled: ENOSPC."""
     env()
     mnt = os.path.join(TMP, "tmpfs")
     os.makedirs(mnt)
-    r = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=256k", "tmpfs", mnt], capture_output=True, text=True)
+    r = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=4m", "tmpfs", mnt], capture_output=True, text=True)
     if r.returncode:
         print(f"  (cannot mount a tmpfs here: {r.stderr.strip()}; only RLIMIT_FSIZE is tested)")
         return
     probs = []
     try:
-        for cmd in ["run", "run_npy", "calibrate", "compare", "baseline"]:
+        for cmd in ["run", "run_npy", "calibrate", "compare", "baseline", "compile"]:
             target = os.path.join(mnt, cmd + ("_out.fvq" if cmd == "calibrate" else "_out.csv" if cmd == "compare" else "_out"))
             src = os.path.join(TMP, "good", cmd)
             (shutil.copytree if os.path.isdir(src) else shutil.copy2)(src, target)
