@@ -31,6 +31,7 @@ enum family {
   K_CONV_F32 = 1 << 0, K_CONV_S8 = 1 << 1, K_POOL_F32 = 1 << 2, K_POOL_S8 = 1 << 3, K_RESIZE = 1 << 4,
   K_SHUFFLE = 1 << 5, K_COPY = 1 << 6, K_BINARY_F32 = 1 << 7, K_UNARY_F32 = 1 << 8, K_ELTWISE_S8 = 1 << 9,
   K_QUANTIZE = 1 << 10, K_FP16 = 1 << 11, K_CONV_S8_FAST = 1 << 12, K_CONV_F32_FAST = 1 << 13,
+  K_SANITIZE = 1 << 14,
 };
 
 static const struct { unsigned family; const char *file; } family_files[] = {
@@ -41,7 +42,7 @@ static const struct { unsigned family; const char *file; } family_files[] = {
     {K_SHUFFLE, "runtime/kernels/shuffle_ref.c"},     {K_COPY, "runtime/kernels/copy_ref.c"},
     {K_BINARY_F32, "runtime/kernels/binary_f32_ref.c"}, {K_UNARY_F32, "runtime/kernels/unary_f32_ref.c"},
     {K_ELTWISE_S8, "runtime/kernels/eltwise_s8_ref.c"}, {K_QUANTIZE, "runtime/kernels/quantize_ref.c"},
-    {K_FP16, "runtime/fp16.c"},
+    {K_FP16, "runtime/fp16.c"}, {K_SANITIZE, "runtime/kernels/sanitize_f32_ref.c"},
     /* the dispatcher references every variant; each compiles to nothing off its ISA */
     {K_CONV_S8_FAST, "runtime/kernels/conv2d_s8.h"}, {K_CONV_S8_FAST, "runtime/kernels/conv2d_s8_pack.c"},
     {K_CONV_S8_FAST, "runtime/kernels/conv2d_s8_ref.c"}, {K_CONV_S8_FAST, "runtime/kernels/conv_geometry.h"},
@@ -784,8 +785,10 @@ fv_status fv_emit(const fv_graph *g, const fv_mem_plan *plan, const fv_emit_opts
       continue;
     }
     buf_expr(&e, t, expr, sizeof expr);
-    fprintf(c, "  memcpy(%s, inputs[%d], %lld);  /* %s */\n", expr, k++, (long long)fv_tensor_count(&g->tensors[t]) * 4,
-            g->tensors[t].name);
+    /* the sanitising rule of graph inputs, as the interpreter applies it */
+    fprintf(c, "  fv_sanitize_f32_ref(inputs[%d], %lld, (float *)(%s));  /* %s */\n", k++,
+            (long long)fv_tensor_count(&g->tensors[t]), expr, g->tensors[t].name);
+    e.used |= K_SANITIZE;
   }
   size_t body_size;
   char *body_text = slurp(body, &body_size);

@@ -43,12 +43,13 @@ static fv_status calib_frame(void *user, const char *path, size_t index, int new
     r->m->interp.hook_user = r->cal;
   }
   if (!st && new_sequence) fv_host_model_reset_state(r->m);  /* state only: the inputs stay */
+  if (!st) st = fv_interp_run(&r->m->interp, err);
+  /* after the run: the graph inputs as the nodes read them (sanitised) */
   for (int i = 0; !st && i < r->m->graph.num_inputs; i++) {
     int t = r->m->graph.inputs[i];
     if (!fv_host_model_is_state_input(r->m, t))
       fv_calib_observe(r->cal, t, fv_interp_buffer(&r->m->interp, t), (size_t)fv_tensor_count(&r->m->graph.tensors[t]));
   }
-  if (!st) st = fv_interp_run(&r->m->interp, err);
   if (!st) fv_host_model_carry_state(r->m);
   char what[32];
   snprintf(what, sizeof what, "calibrate: pass %d/2", r->pass);

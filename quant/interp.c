@@ -329,9 +329,27 @@ static const void *input_view(fv_interp *in, const fv_node *n, int k, void **own
   return *owned = f;
 }
 
+static int is_state_input(const fv_graph *g, int t) {
+  for (int i = 0; i < g->num_states; i++)
+    if (g->states[i].input == t) return 1;
+  return 0;
+}
+
+size_t fv_interp_sanitize_inputs(fv_interp *in) {
+  const fv_graph *g = in->g;
+  size_t changed = 0;
+  for (int i = 0; i < g->num_inputs; i++) {
+    int t = g->inputs[i];
+    if (is_state_input(g, t) || g->tensors[t].storage == FV_STORE_S8 || !in->bufs[t]) continue;
+    changed += fv_sanitize_f32_ref(in->bufs[t], count(g, t), in->bufs[t]);
+  }
+  return changed;
+}
+
 fv_status fv_interp_run(fv_interp *in, fv_error *err) {
   const fv_graph *g = in->g;
   float *scratch = NULL;
+  in->inputs_sanitized += fv_interp_sanitize_inputs(in);
   for (int i = 0; i < g->num_nodes; i++) {
     const fv_node *n = &g->nodes[i];
     if (n->dead) continue;

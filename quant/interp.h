@@ -25,6 +25,7 @@ typedef struct fv_interp {
   fv_tensor_hook hook;
   void *hook_user;
   size_t f16_saturated;    /* values that saturated at +-65504, since init */
+  size_t inputs_sanitized; /* graph input values clamped at FV_INPUT_LIMIT, since init */
 } fv_interp;
 
 /* g must have been through fv_graph_prepare (and, for int8 nodes, fv_graph_lower_s8). */
@@ -39,6 +40,10 @@ void fv_interp_write(fv_interp *in, int tensor, const float *src);
 /* Copies each state output into its paired input; zeroes all states. */
 void fv_interp_carry_state(fv_interp *in);
 void fv_interp_reset_state(fv_interp *in);
+/* The sanitising rule of graph inputs (fv_sanitize_f32_ref), in place on every
+ * float, non-state graph input; fv_interp_run applies it first.  Returns how
+ * many values it clamped. */
+size_t fv_interp_sanitize_inputs(fv_interp *in);
 fv_status fv_interp_run(fv_interp *in, fv_error *err);
 void fv_interp_free(fv_interp *in);
 

@@ -47,7 +47,8 @@ size_t fv_round_f16_ref(float *x, size_t n) {
   size_t saturated = 0;
   for (size_t i = 0; i < n; i++) {
     float v = fv_f32_from_f16(fv_f16_from_f32(x[i]));
-    if (isinf(v)) {  /* a finite value past 65504, or an Inf input */
+    if (isnan(v)) v = 0.0f;  /* NaN never enters fp16 storage */
+    else if (isinf(v)) {  /* a finite value past 65504, or an Inf input */
       v = signbit(v) ? -FV_F16_MAX : FV_F16_MAX;
       saturated++;
     }

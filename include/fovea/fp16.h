@@ -11,7 +11,7 @@
 uint16_t fv_f16_from_f32(float x);
 float fv_f32_from_f16(uint16_t h);
 
-/* x rounded to binary16 and back, saturated at +-65504 (NaN stays NaN).
+/* x rounded to binary16 and back, saturated at +-65504 (+-Inf too), NaN -> 0.
  * Returns how many finite values had to saturate. */
 size_t fv_round_f16_ref(float *x, size_t n);
 

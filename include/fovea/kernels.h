@@ -165,6 +165,17 @@ void fv_resize_nearest_ref(const fv_resize_params *p, size_t elem, const void *x
 /* Index of the source row/column of output index i (nearest mode). */
 int fv_resize_nearest_source(const fv_resize_params *p, int i, int in_len, int out_len, float scale);
 
+/* Float graph inputs, before any node reads them (every precision, the
+ * interpreter and generated code alike; docs/numerics.md "Graph inputs"):
+ * values clamped to [-FV_INPUT_LIMIT, FV_INPUT_LIMIT] (+-Inf too); NaN passes
+ * to the float input stage, and every edge into fp16 or int8 maps it to 0.
+ * 2^10 is far above every input's domain (radiance, albedo, normals, depth in
+ * metres, roughness, focus, aperture) and low enough that no zoo model's
+ * float path overflows on inputs at the limit.  y may be x.  Returns how many
+ * values it clamped. */
+#define FV_INPUT_LIMIT 1024.0f
+size_t fv_sanitize_f32_ref(const float *x, size_t n, float *y);
+
 /* The model's edges: sanitising quantization (NaN -> 0, clamp to the
  * calibrated [lo, hi], which is also the int8 range) and dequantization. */
 void fv_quantize_s8_ref(const float *x, size_t n, float scale, int32_t zp, int8_t *y);

@@ -746,7 +746,6 @@ def nan_and_inf_inputs_stay_local_in_int8():
 
 
 @test
-@fvtest.known_bug("the f32 output stage uses the raw graph inputs ((exp(y)-1)*(albedo+0.01) in the denoisers, colour + correction in DeepFocus): +-Inf albedo or +Inf colour reach the int8 and fp16 outputs; graph inputs are never sanitised")
 def nan_and_inf_inputs_give_finite_output():
     """The same frames: every int8 and fp16 output value finite, the bad
     pixels included (the issue: "int8 and fp16 outputs finite")."""
@@ -761,7 +760,6 @@ def nan_and_inf_inputs_give_finite_output():
 
 
 @test
-@fvtest.known_bug("NaN inputs propagate through fp16 layers (no NaN -> 0 at the f32 -> f16 edge)")
 def nan_inputs_stay_local_in_fp16():
     """NaN in a block of each input layer (or a NaN scalar), fp16, with the
     bounds of the int8 test: floor = fp16's own clean-frame figure (capped at
@@ -798,7 +796,6 @@ def zero_range_calibration_runs():
 
 
 @test
-@fvtest.known_bug("a NaN frame poisons the fp16 recurrent state: NaN enters fp16 unsanitised and the state carries it forever")
 def one_poisoned_frame_does_not_poison_the_sequence():
     """Eight frames of seq_09003 (32x32); frame 2 has NaN in a block of the
     normals (int8 and fp16), or +Inf in a block of the roughness (int8).

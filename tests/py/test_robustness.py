@@ -842,17 +842,18 @@ def extreme_inputs_int8_reference_and_generated_code_stay_finite():
     extreme frame to completion with every output, recurrent state included,
     finite: negative radiance and albedo, fireflies at 10^6 x the peak, depth
     1e30, albedo 1e9, roughness 1e6, colour 3e38, denormals.  (NaN and +-Inf:
-    the KNOWN_ test below.)"""
+    the test below.)"""
     report(int8_extremes(["negative", "firefly", "out_of_domain", "denormal"]))
 
 
 @test
-def KNOWN_int8_output_stays_finite_for_inf_frames():
-    """NaN, +Inf and -Inf in every input.  Fails today for +Inf: the int8
-    model's output stage (exp, remodulation by albedo + eps, the final ReLU) is
-    float32 and reads the albedo graph input directly, without the sanitising
-    that edges into int8 nodes get, so an Inf albedo pixel gives an Inf output
-    pixel, in the integer reference and, bit for bit, in the generated code."""
+def int8_output_stays_finite_for_inf_frames():
+    """NaN, +Inf and -Inf in every input.  The int8 model's output stage (exp,
+    remodulation by albedo + eps, the final ReLU) is float32 and reads the
+    albedo graph input directly; graph inputs are clamped to +-1024 first
+    (docs/numerics.md, "Graph inputs"), so an Inf albedo pixel no longer gives
+    an Inf output pixel, in the integer reference and, bit for bit, in the
+    generated code.  (It did before that rule.)"""
     report(int8_extremes(["nan", "pinf", "ninf"]))
 
 
@@ -882,8 +883,8 @@ def fp32_extremes(names):
 
 @test
 def extreme_inputs_fp32():
-    """The float reference has no sanitising (docs/numerics.md gives it only
-    to the int8 input stage).  Checked: every extreme frame runs to
+    """The float reference clamps graph inputs to +-1024 but keeps NaN (docs/numerics.md,
+    "Graph inputs").  Checked: every extreme frame runs to
     completion; for negative radiance, fireflies at 10^6 x the peak with depth
     1e30, and denormals, every output and state is finite; for NaN and +-Inf
     the image output color_out stays finite (the model ends in a ReLU, which
@@ -893,13 +894,14 @@ def extreme_inputs_fp32():
 
 
 @test
-def KNOWN_fp32_out_of_domain_inputs_overflow():
+def fp32_out_of_domain_inputs_overflow():
     """albedo 1e9, roughness 1e6 and colour 3e38 through the float reference:
-    the output is Inf where they are (remodulation by albedo, the roughness
-    feature through the convolutions) and colour near FLT_MAX leaves the whole
-    recurrent state NaN for the rest of the sequence.  int8 clamps them (test
-    above); the float path -- the reference, and fp32/fp16 generated code --
-    has no input sanitising to do the same."""
+    every output and state finite.  Without the graph-input clamp to +-1024
+    (docs/numerics.md, "Graph inputs") the output was Inf where they are
+    (remodulation by albedo, the roughness feature through the convolutions)
+    and colour near FLT_MAX left the whole recurrent state NaN for the rest of
+    the sequence; the float path -- the reference, and fp32/fp16 generated
+    code -- now clamps them as int8 does."""
     report(fp32_extremes(["out_of_domain"]))
 
 
