@@ -208,7 +208,13 @@ static fv_status lower_conv(const fv_graph *g, fv_node *nd, fv_error *err) {
       s->weights[o * taps + k] = (int8_t)(q < -127 ? -127 : q > 127 ? 127 : q);
     }
     double acc_scale = (double)x->q.scale * sw;
-    double b = bias ? llround(bias[o] / acc_scale) : 0;
+    /* in double: a bias past 2^63 accumulator steps must not reach llround */
+    double b = bias ? round(bias[o] / acc_scale) : 0;
+    if (isnan(b)) b = 0;
+    if (fabs(b) > 1073741824.0) {  /* clamped to +-2^30: reported (fovea calibrate) */
+      s->bias_clamped++;
+      if (fabs(b) > s->bias_needed) s->bias_needed = fabs(b);
+    }
     s->bias[o] = (int32_t)(b < -1073741824.0 ? -1073741824.0 : b > 1073741824.0 ? 1073741824.0 : b);
     double m = acc_scale / y->q.scale;
     if (fv_requant_from_double(m, &s->rq_pos[o]) || (leaky && fv_requant_from_double(m * nd->act.alpha, &s->rq_neg[o])))

@@ -21,6 +21,8 @@ typedef struct fv_s8_node {
   int8_t *consts[2];               /* quantized constant operands (owned) */
   float const_scale[2];
   int8_t pad_value;
+  int bias_clamped;                /* Conv: output channels whose bias was clamped to +-2^30 */
+  double bias_needed;              /* Conv: the largest |bias| in accumulator units before the clamp */
 } fv_s8_node;
 
 void fv_s8_node_free(fv_s8_node *s);

@@ -137,6 +137,23 @@ static int mixed_search(const char *model, const char *frames, fv_graph *calibra
   return rc;
 }
 
+/* docs/numerics.md: an int8 bias is clamped to +-2^30 accumulator steps
+ * (scale_in * scale_w[o]); the layers where that happens are named here.  The
+ * graph is lowered as the .fvq will run it (int8, or the mixed choice); it is
+ * not used for anything else afterwards. */
+static void report_clamped_biases(fv_graph *g, const fv_storage *choice) {
+  fv_error err = {0};
+  fv_graph_set_precision(g, choice ? FV_MODE_MIXED : FV_MODE_INT8, choice);
+  if (fv_graph_lower_s8(g, &err)) return;  /* run --precision int8 reports it by name */
+  for (int n = 0; n < g->num_nodes; n++) {
+    const fv_node *nd = &g->nodes[n];
+    if (nd->dead || nd->precision != FV_STORE_S8 || nd->op != FV_OP_CONV || !nd->s8 || !nd->s8->bias_clamped) continue;
+    printf("int8 bias clamped: layer \"%s\": %d of %lld output channels need a bias of up to %.3g accumulator steps, "
+           "past the 2^30 limit (docs/numerics.md); int8 will be off there\n",
+           nd->name, nd->s8->bias_clamped, (long long)g->tensors[nd->inputs[1]].dims[0], nd->s8->bias_needed);
+  }
+}
+
 int fv_cmd_calibrate(int argc, char **argv) {
   const char *model = NULL, *frames = NULL, *out = NULL, *method_name = "percentile";
   double budget = NAN;
@@ -203,6 +220,7 @@ int fv_cmd_calibrate(int argc, char **argv) {
     info.mixed = 1;
   }
   st = fv_fvq_write(out, &m.graph, &info, absmax, &err);
+  if (!st) report_clamped_biases(&m.graph, choice);
   free(absmax);
   free(choice);
   if (st) {

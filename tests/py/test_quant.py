@@ -894,7 +894,6 @@ def fp16_overflow_is_reported_and_saturates():
 
 
 @test
-@fvtest.known_bug("fovea calibrate does not report a bias clamped at 2^30")
 def bias_past_the_accumulator_is_reported():
     """docs/numerics.md: the int8 bias is clamped to +-2^30 at scale_in *
     scale_w, "a bias that needs more is reported by the calibrator".  A 3x3
