@@ -316,6 +316,9 @@ fv_status fv_graph_lower_s8(fv_graph *g, fv_error *err) {
     fv_tensor *in = &g->tensors[g->states[i].input];
     const fv_tensor *out = &g->tensors[g->states[i].output];
     in->q.has_range = out->q.has_range, in->q.lo = out->q.lo, in->q.hi = out->q.hi;
+    /* an int8 state read only by fp16 layers still needs its scale (for the edge) */
+    if (in->storage == FV_STORE_S8 && in->q.has_range)
+      fv_qparams_from_range(in->q.lo, in->q.hi, &in->q.scale, &in->q.zero_point);
   }
   for (int n = 0; n < g->num_nodes; n++) {
     fv_node *nd = &g->nodes[n];

@@ -57,9 +57,20 @@ static fv_status calib_frame(void *user, const char *path, size_t index, int new
   return st;
 }
 
-/* Estimated cost of a layer: MACs, with fp16 at half the int8 rate (a 128-bit
- * SDOT does 16 int8 MACs, an fp16 FMLA 8). */
-static double layer_cost(const fv_node *n, fv_storage p) { return (double)n->macs * (p == FV_STORE_F16 ? 2.0 : 1.0); }
+/* Estimated cost of a layer, in int8 MACs: its MACs, or for a layer without
+ * (Concat, Add, pooling, Resize, LUTs, data movement) the elements it reads
+ * and writes, one per int8 lane (a 128-bit vector moves 16 int8 elements per
+ * instruction as an SDOT does 16 int8 MACs); fp16 at half the int8 rate for
+ * both (an fp16 FMLA does 8, a vector holds 8 fp16). */
+static double layer_cost(const fv_graph *g, const fv_node *n, fv_storage p) {
+  double work = (double)n->macs;
+  if (!n->macs) {
+    for (int k = 0; k < n->num_inputs; k++)
+      if (n->inputs[k] >= 0 && !g->tensors[n->inputs[k]].data) work += (double)fv_tensor_count(&g->tensors[n->inputs[k]]);
+    work += (double)fv_tensor_count(&g->tensors[n->outputs[0]]);
+  }
+  return work * (p == FV_STORE_F16 ? 2.0 : 1.0);
+}
 
 /* dB a layer loses: its output's SQNR below the worst of its inputs'. */
 static double sqnr_loss(const fv_graph *g, const fv_layer_error *e, int n) {
@@ -85,7 +96,9 @@ static int by_loss(const void *a, const void *b, void *ctx) {
 
 /* Greedy: start all int8; promote to fp16 the layers that lose the most SQNR
  * (as the debugger measures them in the all-int8 run), a batch at a time,
- * until the budget holds. */
+ * until the budget holds.  Every int8 layer is a candidate, with MACs or
+ * without (Concat, Add, MaxPool, Resize, the recurrent state's producers), so
+ * the last round is all-fp16 and any budget all-fp16 meets is met. */
 static int mixed_search(const char *model, const char *frames, fv_graph *calibrated, double budget, fv_storage *choice) {
   fv_error err = {0};
   int num = calibrated->num_nodes, rc = 1;
@@ -102,12 +115,12 @@ static int mixed_search(const char *model, const char *frames, fv_graph *calibra
     }
     double psnr = fv_evaluation_psnr(&ev), cost = 0;
     cost_int8 = cost_fp16 = 0;
-    for (int n = 0; n < num; n++) {
+    for (int n = 0; n < num; n++) {  /* the layers the choice decides (f32 ones cost the same every round) */
       const fv_node *nd = &ev.test.graph.nodes[n];
-      if (nd->dead) continue;
-      cost += layer_cost(nd, nd->precision == FV_STORE_F16 ? FV_STORE_F16 : FV_STORE_S8);
-      cost_int8 += layer_cost(nd, FV_STORE_S8);
-      cost_fp16 += layer_cost(nd, FV_STORE_F16);
+      if (nd->dead || nd->op == FV_OP_CONVERT || nd->precision == FV_STORE_F32) continue;
+      cost += layer_cost(&ev.test.graph, nd, nd->precision);
+      cost_int8 += layer_cost(&ev.test.graph, nd, FV_STORE_S8);
+      cost_fp16 += layer_cost(&ev.test.graph, nd, FV_STORE_F16);
     }
     int promoted = 0;
     for (int n = 0; n < num; n++) promoted += !ev.test.graph.nodes[n].dead && ev.test.graph.nodes[n].precision == FV_STORE_F16;
@@ -115,7 +128,8 @@ static int mixed_search(const char *model, const char *frames, fv_graph *calibra
            promoted, psnr, cost / cost_int8, cost_fp16 / cost_int8);
     if (round == 0) {  /* rank the int8 layers once, by their SQNR in the all-int8 run */
       for (int n = 0; n < num; n++)
-        if (!ev.test.graph.nodes[n].dead && ev.test.graph.nodes[n].precision == FV_STORE_S8 && ev.test.graph.nodes[n].macs)
+        if (!ev.test.graph.nodes[n].dead && ev.test.graph.nodes[n].precision == FV_STORE_S8 &&
+            ev.test.graph.nodes[n].op != FV_OP_CONVERT)
           order[count++] = n;
       rank_ctx rc_ = {&ev.test.graph, ev.dbg.err};
       qsort_r(order, (size_t)count, sizeof *order, by_loss, &rc_);

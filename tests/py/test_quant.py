@@ -1008,7 +1008,6 @@ def mixed_precision_meets_its_budget():
 
 
 @test
-@fvtest.known_bug("cmd_calibrate.c mixed_search ranks and promotes only layers with MACs; zero-MAC int8 layers (Concat, Add, MaxPool, Resize, the state) stay int8 and cap the PSNR far below all-fp16")
 def mixed_precision_reaches_what_all_fp16_reaches():
     """A budget 3 dB below what all-fp16 gives on the calibration frames
     (fovea debug's figure) is met: promoting every layer to fp16 is one
