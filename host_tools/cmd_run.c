@@ -240,9 +240,18 @@ static int run_frames(fv_host_model *m, const fv_run_precision *prec, const char
   size_t n = 0;
   if (fv_for_each_frame(pattern, run_one_frame, &r, &n, &err)) return fail(err.msg);
   printf("%zu frames, %.1f ms/frame (%s reference)\n", n, r.total_ms / (double)n, precision);
+  return 0;
+}
+
+/* What the run had to bend, for every kind of input (EXR frames, .npy frame
+ * directories, --input), counted over all frames run. */
+static void report_numerics(const fv_host_model *m) {
+  if (!m->prepared) return;
   if (m->interp.f16_saturated)
     printf("warning: %zu values saturated at the fp16 limit of 65504\n", m->interp.f16_saturated);
-  return 0;
+  if (m->interp.inputs_sanitized)
+    printf("warning: %zu input values were clamped to +-%g (Inf or out of domain; docs/numerics.md)\n",
+           m->interp.inputs_sanitized, (double)FV_INPUT_LIMIT);
 }
 
 int fv_cmd_run(int argc, char **argv) {
@@ -283,6 +292,7 @@ int fv_cmd_run(int argc, char **argv) {
   fv_error err = {0};
   if (fv_host_model_load(&m, model, &err)) return fail(err.msg);
   int rc = frames ? run_frames(&m, &prec, precision, frames, out, dump) : run_tensors(&m, &prec, num_inputs, inputs, out);
+  report_numerics(&m);
   fv_host_model_free(&m);
   return rc;
 }

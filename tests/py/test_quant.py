@@ -1026,7 +1026,6 @@ def mixed_precision_reaches_what_all_fp16_reaches():
 
 
 @test
-@fvtest.known_bug("cmd_run.c prints the fp16 saturation warning only in run_frames (EXR sequences); run_tensors (--input, .npy frame directories) never does")
 def fp16_saturation_is_reported_by_run():
     """fovea run prints how many values saturated at 65504 (cmd_run.c does
     for EXR frames); the same for --input and for .npy frame directories."""
