@@ -257,6 +257,25 @@ static int find_name(const char *const *names, int n, const char *name) {
   return -1;
 }
 
+/* OpenEXRCore 3.1's ZIP encoder keeps a chunk whose deflate output is exactly
+ * as long as the packed data as compressed, while every reader (this library
+ * included) takes a chunk of that size as stored raw
+ * (AcademySoftwareFoundation/openexr#2306).  After the library's compressor,
+ * such a chunk is replaced by its packed bytes: stored raw, as the format
+ * requires whenever compression does not shrink a chunk, and read back
+ * exactly by fixed and unfixed readers alike.  The library's compressor is
+ * kept in encoding_user_data. */
+typedef exr_result_t (*compress_fn_t)(exr_encode_pipeline_t *);
+
+static exr_result_t compress_never_equal(exr_encode_pipeline_t *enc) {
+  compress_fn_t library = (compress_fn_t)enc->encoding_user_data;
+  exr_result_t rv = library(enc);
+  if (rv == EXR_ERR_SUCCESS && enc->compressed_buffer && enc->packed_buffer &&
+      enc->compressed_buffer != enc->packed_buffer && enc->compressed_bytes == enc->packed_bytes)
+    memcpy(enc->compressed_buffer, enc->packed_buffer, (size_t)enc->packed_bytes);
+  return rv;
+}
+
 /* The library stores channels sorted by name, as EXR requires; the encoder
  * hands them back in that order and each is matched to its plane by name. */
 static exr_result_t write_pixels(exr_context_t ctx, int width, int height, int num_channels,
@@ -293,6 +312,10 @@ static exr_result_t write_pixels(exr_context_t ctx, int width, int height, int n
       ch->user_line_stride = 4 * width;
     }
     if (rv == EXR_ERR_SUCCESS) rv = exr_encoding_choose_default_routines(ctx, 0, &enc);
+    if (rv == EXR_ERR_SUCCESS && enc.compress_fn && enc.compress_fn != compress_never_equal) {
+      enc.encoding_user_data = (void *)enc.compress_fn;  /* a function pointer kept as data: POSIX allows it */
+      enc.compress_fn = compress_never_equal;
+    }
     if (rv == EXR_ERR_SUCCESS) rv = exr_encoding_run(ctx, 0, &enc);
   }
   if (started) exr_encoding_destroy(ctx, &enc);

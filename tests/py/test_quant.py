@@ -1042,7 +1042,6 @@ def fp16_saturation_is_reported_by_run():
 
 
 @test
-@fvtest.known_bug("OpenEXRCore 3.1 ZIP encoder stores a chunk whose deflate output is exactly the packed size as compressed but reads it back as raw (AcademySoftwareFoundation/openexr#2306); host_tools/io/exr.c writes ZIP through it")
 def exr_outputs_round_trip_exactly():
     """`fovea run --frames` EXR outputs hold the float32 values computed.  A
     ReLU model bound to color.R/G/B on 32x32 crops of the fixtures (scaled
