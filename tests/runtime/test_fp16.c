@@ -203,20 +203,20 @@ static void test_round_and_saturate(void **state) {
   for (int i = 0; i < N; i++) want[i] = fv_f32_from_f16(fv_f16_from_f32(x[i]));
   size_t sat = fv_round_f16_ref(x, N);
   /* values past the binary16 range (rounding to Inf: 65520 and up, and the
-   * infinities themselves) saturate to +-65504; docs/numerics.md: "Values
-   * beyond +-65504 saturate to +-65504 and are counted" */
+   * infinities themselves) saturate to +-65504 and are counted; NaN becomes 0,
+   * uncounted (docs/numerics.md, fp16) */
   assert_int_equal(sat, 7);  /* 65520, -65520, 1e6, -1e30, Inf, -Inf, FLT_MAX */
   assert_true(x[0] == 1.0f);
   assert_true(x[1] == want[1] && x[1] != 0.1f);
   assert_true(x[2] == 65504.0f && x[3] == 65504.0f);  /* 65519 rounds to 65504: not a saturation */
   assert_true(x[4] == 65504.0f && x[5] == -65504.0f && x[6] == 65504.0f && x[7] == -65504.0f);
   assert_true(x[8] == 65504.0f && x[9] == -65504.0f && x[15] == 65504.0f);
-  assert_true(isnan(x[10]));
+  assert_true(x[10] == 0.0f && !signbit(x[10]));  /* NaN -> +0: docs/numerics.md, NaN never enters fp16 storage */
   assert_true(x[11] == 0.0f && signbit(x[11]));
   assert_true(x[12] == 0.0f);         /* 1e-8 < 2^-25: flushes to +0 */
   assert_true(x[13] == 0.0f);         /* 2^-25 ties to 0 */
   assert_true(x[14] == want[14]);
-  for (int i = 0; i < N; i++) assert_true(isnan(x[i]) || fabsf(x[i]) <= FV_F16_MAX);
+  for (int i = 0; i < N; i++) assert_true(!isnan(x[i]) && fabsf(x[i]) <= FV_F16_MAX);
   /* idempotent: a second pass changes nothing and counts nothing */
   float y[N];
   memcpy(y, x, sizeof y);
