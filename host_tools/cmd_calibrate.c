@@ -90,13 +90,15 @@ typedef struct rank_ctx { const fv_graph *g; const fv_layer_error *e; } rank_ctx
 
 static int by_loss(const void *a, const void *b, void *ctx) {
   const rank_ctx *r = ctx;
-  double la = sqnr_loss(r->g, r->e, *(const int *)a), lb = sqnr_loss(r->g, r->e, *(const int *)b);
+  int na = *(const int *)a, nb = *(const int *)b;
+  double la = sqnr_loss(r->g, r->e, na) / layer_cost(r->g, &r->g->nodes[na], FV_STORE_S8);
+  double lb = sqnr_loss(r->g, r->e, nb) / layer_cost(r->g, &r->g->nodes[nb], FV_STORE_S8);
   return la > lb ? -1 : la < lb;
 }
 
 /* Greedy: start all int8; promote to fp16 the layers that lose the most SQNR
- * (as the debugger measures them in the all-int8 run), a batch at a time,
- * until the budget holds.  Every int8 layer is a candidate, with MACs or
+ * per unit of int8 cost (as the debugger measures them in the all-int8 run),
+ * a batch at a time, until the budget holds.  Every int8 layer is a candidate, with MACs or
  * without (Concat, Add, MaxPool, Resize, the recurrent state's producers), so
  * the last round is all-fp16 and any budget all-fp16 meets is met. */
 static int mixed_search(const char *model, const char *frames, fv_graph *calibrated, double budget, fv_storage *choice) {
