@@ -43,12 +43,13 @@ static fv_status calib_frame(void *user, const char *path, size_t index, int new
     r->m->interp.hook_user = r->cal;
   }
   if (!st && new_sequence) fv_host_model_reset_state(r->m);  /* state only: the inputs stay */
+  if (!st) st = fv_interp_run(&r->m->interp, err);
+  /* after the run: the graph inputs as the nodes read them (sanitised) */
   for (int i = 0; !st && i < r->m->graph.num_inputs; i++) {
     int t = r->m->graph.inputs[i];
     if (!fv_host_model_is_state_input(r->m, t))
       fv_calib_observe(r->cal, t, fv_interp_buffer(&r->m->interp, t), (size_t)fv_tensor_count(&r->m->graph.tensors[t]));
   }
-  if (!st) st = fv_interp_run(&r->m->interp, err);
   if (!st) fv_host_model_carry_state(r->m);
   char what[32];
   snprintf(what, sizeof what, "calibrate: pass %d/2", r->pass);
@@ -56,9 +57,20 @@ static fv_status calib_frame(void *user, const char *path, size_t index, int new
   return st;
 }
 
-/* Estimated cost of a layer: MACs, with fp16 at half the int8 rate (a 128-bit
- * SDOT does 16 int8 MACs, an fp16 FMLA 8). */
-static double layer_cost(const fv_node *n, fv_storage p) { return (double)n->macs * (p == FV_STORE_F16 ? 2.0 : 1.0); }
+/* Estimated cost of a layer, in int8 MACs: its MACs, or for a layer without
+ * (Concat, Add, pooling, Resize, LUTs, data movement) the elements it reads
+ * and writes, one per int8 lane (a 128-bit vector moves 16 int8 elements per
+ * instruction as an SDOT does 16 int8 MACs); fp16 at half the int8 rate for
+ * both (an fp16 FMLA does 8, a vector holds 8 fp16). */
+static double layer_cost(const fv_graph *g, const fv_node *n, fv_storage p) {
+  double work = (double)n->macs;
+  if (!n->macs) {
+    for (int k = 0; k < n->num_inputs; k++)
+      if (n->inputs[k] >= 0 && !g->tensors[n->inputs[k]].data) work += (double)fv_tensor_count(&g->tensors[n->inputs[k]]);
+    work += (double)fv_tensor_count(&g->tensors[n->outputs[0]]);
+  }
+  return work * (p == FV_STORE_F16 ? 2.0 : 1.0);
+}
 
 /* dB a layer loses: its output's SQNR below the worst of its inputs'. */
 static double sqnr_loss(const fv_graph *g, const fv_layer_error *e, int n) {
@@ -78,13 +90,17 @@ typedef struct rank_ctx { const fv_graph *g; const fv_layer_error *e; } rank_ctx
 
 static int by_loss(const void *a, const void *b, void *ctx) {
   const rank_ctx *r = ctx;
-  double la = sqnr_loss(r->g, r->e, *(const int *)a), lb = sqnr_loss(r->g, r->e, *(const int *)b);
+  int na = *(const int *)a, nb = *(const int *)b;
+  double la = sqnr_loss(r->g, r->e, na) / layer_cost(r->g, &r->g->nodes[na], FV_STORE_S8);
+  double lb = sqnr_loss(r->g, r->e, nb) / layer_cost(r->g, &r->g->nodes[nb], FV_STORE_S8);
   return la > lb ? -1 : la < lb;
 }
 
 /* Greedy: start all int8; promote to fp16 the layers that lose the most SQNR
- * (as the debugger measures them in the all-int8 run), a batch at a time,
- * until the budget holds. */
+ * per unit of int8 cost (as the debugger measures them in the all-int8 run),
+ * a batch at a time, until the budget holds.  Every int8 layer is a candidate, with MACs or
+ * without (Concat, Add, MaxPool, Resize, the recurrent state's producers), so
+ * the last round is all-fp16 and any budget all-fp16 meets is met. */
 static int mixed_search(const char *model, const char *frames, fv_graph *calibrated, double budget, fv_storage *choice) {
   fv_error err = {0};
   int num = calibrated->num_nodes, rc = 1;
@@ -101,12 +117,12 @@ static int mixed_search(const char *model, const char *frames, fv_graph *calibra
     }
     double psnr = fv_evaluation_psnr(&ev), cost = 0;
     cost_int8 = cost_fp16 = 0;
-    for (int n = 0; n < num; n++) {
+    for (int n = 0; n < num; n++) {  /* the layers the choice decides (f32 ones cost the same every round) */
       const fv_node *nd = &ev.test.graph.nodes[n];
-      if (nd->dead) continue;
-      cost += layer_cost(nd, nd->precision == FV_STORE_F16 ? FV_STORE_F16 : FV_STORE_S8);
-      cost_int8 += layer_cost(nd, FV_STORE_S8);
-      cost_fp16 += layer_cost(nd, FV_STORE_F16);
+      if (nd->dead || nd->op == FV_OP_CONVERT || nd->precision == FV_STORE_F32) continue;
+      cost += layer_cost(&ev.test.graph, nd, nd->precision);
+      cost_int8 += layer_cost(&ev.test.graph, nd, FV_STORE_S8);
+      cost_fp16 += layer_cost(&ev.test.graph, nd, FV_STORE_F16);
     }
     int promoted = 0;
     for (int n = 0; n < num; n++) promoted += !ev.test.graph.nodes[n].dead && ev.test.graph.nodes[n].precision == FV_STORE_F16;
@@ -114,7 +130,8 @@ static int mixed_search(const char *model, const char *frames, fv_graph *calibra
            promoted, psnr, cost / cost_int8, cost_fp16 / cost_int8);
     if (round == 0) {  /* rank the int8 layers once, by their SQNR in the all-int8 run */
       for (int n = 0; n < num; n++)
-        if (!ev.test.graph.nodes[n].dead && ev.test.graph.nodes[n].precision == FV_STORE_S8 && ev.test.graph.nodes[n].macs)
+        if (!ev.test.graph.nodes[n].dead && ev.test.graph.nodes[n].precision == FV_STORE_S8 &&
+            ev.test.graph.nodes[n].op != FV_OP_CONVERT)
           order[count++] = n;
       rank_ctx rc_ = {&ev.test.graph, ev.dbg.err};
       qsort_r(order, (size_t)count, sizeof *order, by_loss, &rc_);
@@ -134,6 +151,23 @@ static int mixed_search(const char *model, const char *frames, fv_graph *calibra
   }
   free(order);
   return rc;
+}
+
+/* docs/numerics.md: an int8 bias is clamped to +-2^30 accumulator steps
+ * (scale_in * scale_w[o]); the layers where that happens are named here.  The
+ * graph is lowered as the .fvq will run it (int8, or the mixed choice); it is
+ * not used for anything else afterwards. */
+static void report_clamped_biases(fv_graph *g, const fv_storage *choice) {
+  fv_error err = {0};
+  fv_graph_set_precision(g, choice ? FV_MODE_MIXED : FV_MODE_INT8, choice);
+  if (fv_graph_lower_s8(g, &err)) return;  /* run --precision int8 reports it by name */
+  for (int n = 0; n < g->num_nodes; n++) {
+    const fv_node *nd = &g->nodes[n];
+    if (nd->dead || nd->precision != FV_STORE_S8 || nd->op != FV_OP_CONV || !nd->s8 || !nd->s8->bias_clamped) continue;
+    printf("int8 bias clamped: layer \"%s\": %d of %lld output channels need a bias of up to %.3g accumulator steps, "
+           "past the 2^30 limit (docs/numerics.md); int8 will be off there\n",
+           nd->name, nd->s8->bias_clamped, (long long)g->tensors[nd->inputs[1]].dims[0], nd->s8->bias_needed);
+  }
 }
 
 int fv_cmd_calibrate(int argc, char **argv) {
@@ -202,6 +236,7 @@ int fv_cmd_calibrate(int argc, char **argv) {
     info.mixed = 1;
   }
   st = fv_fvq_write(out, &m.graph, &info, absmax, &err);
+  if (!st) report_clamped_biases(&m.graph, choice);
   free(absmax);
   free(choice);
   if (st) {

@@ -746,7 +746,6 @@ def nan_and_inf_inputs_stay_local_in_int8():
 
 
 @test
-@fvtest.known_bug("the f32 output stage uses the raw graph inputs ((exp(y)-1)*(albedo+0.01) in the denoisers, colour + correction in DeepFocus): +-Inf albedo or +Inf colour reach the int8 and fp16 outputs; graph inputs are never sanitised")
 def nan_and_inf_inputs_give_finite_output():
     """The same frames: every int8 and fp16 output value finite, the bad
     pixels included (the issue: "int8 and fp16 outputs finite")."""
@@ -761,7 +760,6 @@ def nan_and_inf_inputs_give_finite_output():
 
 
 @test
-@fvtest.known_bug("NaN inputs propagate through fp16 layers (no NaN -> 0 at the f32 -> f16 edge)")
 def nan_inputs_stay_local_in_fp16():
     """NaN in a block of each input layer (or a NaN scalar), fp16, with the
     bounds of the int8 test: floor = fp16's own clean-frame figure (capped at
@@ -798,7 +796,6 @@ def zero_range_calibration_runs():
 
 
 @test
-@fvtest.known_bug("a NaN frame poisons the fp16 recurrent state: NaN enters fp16 unsanitised and the state carries it forever")
 def one_poisoned_frame_does_not_poison_the_sequence():
     """Eight frames of seq_09003 (32x32); frame 2 has NaN in a block of the
     normals (int8 and fp16), or +Inf in a block of the roughness (int8).
@@ -897,7 +894,6 @@ def fp16_overflow_is_reported_and_saturates():
 
 
 @test
-@fvtest.known_bug("fovea calibrate does not report a bias clamped at 2^30")
 def bias_past_the_accumulator_is_reported():
     """docs/numerics.md: the int8 bias is clamped to +-2^30 at scale_in *
     scale_w, "a bias that needs more is reported by the calibrator".  A 3x3
@@ -1012,7 +1008,6 @@ def mixed_precision_meets_its_budget():
 
 
 @test
-@fvtest.known_bug("cmd_calibrate.c mixed_search ranks and promotes only layers with MACs; zero-MAC int8 layers (Concat, Add, MaxPool, Resize, the state) stay int8 and cap the PSNR far below all-fp16")
 def mixed_precision_reaches_what_all_fp16_reaches():
     """A budget 3 dB below what all-fp16 gives on the calibration frames
     (fovea debug's figure) is met: promoting every layer to fp16 is one
@@ -1031,7 +1026,6 @@ def mixed_precision_reaches_what_all_fp16_reaches():
 
 
 @test
-@fvtest.known_bug("cmd_run.c prints the fp16 saturation warning only in run_frames (EXR sequences); run_tensors (--input, .npy frame directories) never does")
 def fp16_saturation_is_reported_by_run():
     """fovea run prints how many values saturated at 65504 (cmd_run.c does
     for EXR frames); the same for --input and for .npy frame directories."""
@@ -1048,7 +1042,6 @@ def fp16_saturation_is_reported_by_run():
 
 
 @test
-@fvtest.known_bug("OpenEXRCore 3.1 ZIP encoder stores a chunk whose deflate output is exactly the packed size as compressed but reads it back as raw (AcademySoftwareFoundation/openexr#2306); host_tools/io/exr.c writes ZIP through it")
 def exr_outputs_round_trip_exactly():
     """`fovea run --frames` EXR outputs hold the float32 values computed.  A
     ReLU model bound to color.R/G/B on 32x32 crops of the fixtures (scaled
