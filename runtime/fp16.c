@@ -55,3 +55,17 @@ size_t fv_round_f16_ref(float *x, size_t n) {
   }
   return saturated;
 }
+
+void fv_f16_to_f32_ref(const uint16_t *x, size_t n, float *y) {
+  for (size_t i = 0; i < n; i++) y[i] = fv_f16_widen(x[i]);
+}
+
+size_t fv_f32_to_f16_ref(const float *x, size_t n, uint16_t *y) {
+  size_t saturated = 0;
+  for (size_t i = 0; i < n; i++) {
+    const float a = fabsf(x[i]);
+    saturated += a >= 65520.0f;  /* rounds past 65504 (Inf included), as fv_round_f16_ref counts */
+    y[i] = fv_f16_narrow(x[i]);
+  }
+  return saturated;
+}

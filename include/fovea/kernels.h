@@ -170,4 +170,18 @@ int fv_resize_nearest_source(const fv_resize_params *p, int i, int in_len, int o
 void fv_quantize_s8_ref(const float *x, size_t n, float scale, int32_t zp, int8_t *y);
 void fv_dequantize_s8_ref(const int8_t *x, size_t n, float scale, int32_t zp, float *y);
 
+/* --- fp16 over binary16 storage (docs/numerics.md) -------------------------------
+ * x, y (and a, b) are uint16_t binary16 bit patterns.  Each is its fp32
+ * counterpart above on the widened values, then one rounding to binary16
+ * (nearest even, saturating at +-65504): the same loops, the same order. */
+void fv_unary_f16_ref(fv_activation act, const uint16_t *x, uint16_t *y, size_t n);
+float fv_binary_f32(fv_binary_op op, float a, float b);  /* one element of fv_binary_f32_ref */
+void fv_binary_f16_ref(fv_binary_op op, const uint16_t *a, const int64_t a_dims[4], const uint16_t *b,
+                       const int64_t b_dims[4], uint16_t *y, const int64_t y_dims[4]);
+void fv_pool2d_f16_ref(const fv_pool2d_params *p, const uint16_t *x, uint16_t *y);
+void fv_resize_f16_ref(const fv_resize_params *p, const uint16_t *x, uint16_t *y);  /* nearest: fv_resize_nearest_ref, elem 2 */
+/* Precision changes between int8 and fp16: through float, as the interpreter does. */
+void fv_dequantize_s8_f16_ref(const int8_t *x, size_t n, float scale, int32_t zp, uint16_t *y);
+void fv_quantize_f16_s8_ref(const uint16_t *x, size_t n, float scale, int32_t zp, int8_t *y);
+
 #endif

@@ -1,10 +1,14 @@
 #include <math.h>
 
+#include "fovea/fp16.h"
 #include "fovea/kernels.h"
 
-void fv_pool2d_f32_ref(const fv_pool2d_params *p, const float *x, float *y) {
+/* One loop for both storages (f16: binary16 bits, widened on load, rounded
+ * once on store); inlined into each entry point with f16 a constant. */
+static inline __attribute__((always_inline)) void pool_any(const fv_pool2d_params *p, const void *xv, void *yv,
+                                                           const int f16) {
   for (int c = 0; c < p->c; c++) {
-    const float *xc = x + (size_t)c * p->in_h * p->in_w;
+    const size_t xc = (size_t)c * p->in_h * p->in_w;
     for (int oy = 0; oy < p->out_h; oy++)
       for (int ox = 0; ox < p->out_w; ox++) {
         float best = -INFINITY, sum = 0.0f;
@@ -20,14 +24,20 @@ void fv_pool2d_f32_ref(const fv_pool2d_params *p, const float *x, float *y) {
                 cells++;
               continue;
             }
-            float v = xc[(size_t)iy * p->in_w + ix];
+            const size_t xi = xc + (size_t)iy * p->in_w + ix;
+            float v = f16 ? fv_f16_widen(((const uint16_t *)xv)[xi]) : ((const float *)xv)[xi];
             if (v > best || isnan(v)) best = v;
             sum += v;
             cells++;
           }
         }
-        y[((size_t)c * p->out_h + oy) * p->out_w + ox] =
-            p->kind == FV_POOL_MAX ? best : sum / (float)(cells ? cells : 1);
+        const float v = p->kind == FV_POOL_MAX ? best : sum / (float)(cells ? cells : 1);
+        const size_t yi = ((size_t)c * p->out_h + oy) * p->out_w + ox;
+        if (f16) ((uint16_t *)yv)[yi] = fv_f16_narrow(v);
+        else ((float *)yv)[yi] = v;
       }
   }
 }
+
+void fv_pool2d_f32_ref(const fv_pool2d_params *p, const float *x, float *y) { pool_any(p, x, y, 0); }
+void fv_pool2d_f16_ref(const fv_pool2d_params *p, const uint16_t *x, uint16_t *y) { pool_any(p, x, y, 1); }

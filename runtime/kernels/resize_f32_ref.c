@@ -1,6 +1,7 @@
 #include <math.h>
 #include <string.h>
 
+#include "fovea/fp16.h"
 #include "fovea/kernels.h"
 
 /* Source coordinate of output index i, as ONNX Resize defines it. */
@@ -69,27 +70,40 @@ static tap linear_tap(float s, int len) {
   return t;
 }
 
-void fv_resize_f32_ref(const fv_resize_params *p, const float *x, float *y) {
+/* One loop for both storages (f16: binary16 bits, widened on load, rounded
+ * once on store); inlined into each entry point with f16 a constant. */
+static inline __attribute__((always_inline)) float load(const void *x, size_t i, const int f16) {
+  return f16 ? fv_f16_widen(((const uint16_t *)x)[i]) : ((const float *)x)[i];
+}
+
+static inline __attribute__((always_inline)) void resize_any(const fv_resize_params *p, const void *x, void *y,
+                                                             const int f16) {
   for (int c = 0; c < p->c; c++) {
-    const float *xc = x + (size_t)c * p->in_h * p->in_w;
-    float *yc = y + (size_t)c * p->out_h * p->out_w;
+    const size_t xc = (size_t)c * p->in_h * p->in_w;
+    const size_t yc = (size_t)c * p->out_h * p->out_w;
     for (int oy = 0; oy < p->out_h; oy++) {
       float sy = source_coord(p->coord, oy, p->in_h, p->out_h, p->scale_h);
       for (int ox = 0; ox < p->out_w; ox++) {
         float sx = source_coord(p->coord, ox, p->in_w, p->out_w, p->scale_w);
         float v;
         if (p->mode == FV_RESIZE_NEAREST) {
-          v = xc[(size_t)nearest_index(p->nearest, sy, p->in_h) * p->in_w +
-                 nearest_index(p->nearest, sx, p->in_w)];
+          v = load(x, xc + (size_t)nearest_index(p->nearest, sy, p->in_h) * p->in_w + nearest_index(p->nearest, sx, p->in_w), f16);
         } else {
           tap ty = linear_tap(sy, p->in_h), tx = linear_tap(sx, p->in_w);
-          const float *r0 = xc + (size_t)ty.i0 * p->in_w, *r1 = xc + (size_t)ty.i1 * p->in_w;
-          float top = r0[tx.i0] + (r0[tx.i1] - r0[tx.i0]) * tx.frac;
-          float bottom = r1[tx.i0] + (r1[tx.i1] - r1[tx.i0]) * tx.frac;
+          const size_t r0 = xc + (size_t)ty.i0 * p->in_w, r1 = xc + (size_t)ty.i1 * p->in_w;
+          const float a0 = load(x, r0 + tx.i0, f16), a1 = load(x, r0 + tx.i1, f16);
+          const float b0 = load(x, r1 + tx.i0, f16), b1 = load(x, r1 + tx.i1, f16);
+          float top = a0 + (a1 - a0) * tx.frac;
+          float bottom = b0 + (b1 - b0) * tx.frac;
           v = top + (bottom - top) * ty.frac;
         }
-        yc[(size_t)oy * p->out_w + ox] = v;
+        const size_t yi = yc + (size_t)oy * p->out_w + ox;
+        if (f16) ((uint16_t *)y)[yi] = fv_f16_narrow(v);
+        else ((float *)y)[yi] = v;
       }
     }
   }
 }
+
+void fv_resize_f32_ref(const fv_resize_params *p, const float *x, float *y) { resize_any(p, x, y, 0); }
+void fv_resize_f16_ref(const fv_resize_params *p, const uint16_t *x, uint16_t *y) { resize_any(p, x, y, 1); }

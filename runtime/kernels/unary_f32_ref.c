@@ -1,5 +1,6 @@
 #include <math.h>
 
+#include "fovea/fp16.h"
 #include "fovea/kernels.h"
 
 float fv_unary_f32(fv_activation act, float x) {
@@ -24,4 +25,8 @@ float fv_unary_f32(fv_activation act, float x) {
 
 void fv_unary_f32_ref(fv_activation act, const float *x, float *y, size_t n) {
   for (size_t i = 0; i < n; i++) y[i] = fv_unary_f32(act, x[i]);
+}
+
+void fv_unary_f16_ref(fv_activation act, const uint16_t *x, uint16_t *y, size_t n) {
+  for (size_t i = 0; i < n; i++) y[i] = fv_f16_narrow(fv_unary_f32(act, fv_f16_widen(x[i])));
 }

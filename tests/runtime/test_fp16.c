@@ -225,11 +225,62 @@ static void test_round_and_saturate(void **state) {
   assert_int_equal(fv_round_f16_ref(y, 0), 0);
 }
 
+/* fv_f16_widen / fv_f16_narrow (the conversion instructions where FV_F16_HW)
+ * give the reference's bits: every encoding widened (quiet NaNs; a signalling
+ * NaN may come back quieted), and narrowing every 61st float bit pattern plus
+ * every rounding boundary equals fv_round_f16_ref's value. */
+static uint16_t narrow_ref(float x) {
+  fv_round_f16_ref(&x, 1);
+  return fv_f16_from_f32(x);
+}
+
+static void expect_narrow(float x) {
+  const uint16_t got = fv_f16_narrow(x), want = narrow_ref(x);
+  if (got != want && mismatches++ < 10)
+    fprintf(stderr, "fv_f16_narrow(%a = 0x%08x): got 0x%04x, want 0x%04x\n", x, bits(x), got, want);
+}
+
+static void test_widen_narrow_match_the_reference(void **state) {
+  (void)state;
+  build_table();
+  mismatches = 0;
+  for (uint32_t h = 0; h < 65536; h++) {
+    const int snan = (h & 0x7c00) == 0x7c00 && (h & 0x3ff) && !(h & 0x200);
+    const float got = fv_f16_widen((uint16_t)h), want = fv_f32_from_f16((uint16_t)h);
+    if (snan ? !isnan(got) : bits(got) != bits(want)) {
+      if (mismatches++ < 10) fprintf(stderr, "fv_f16_widen(0x%04x): 0x%08x, want 0x%08x\n", h, bits(got), bits(want));
+    }
+  }
+  for (uint64_t u = 0; u < UINT64_C(0x100000000); u += 61) expect_narrow(from_bits((uint32_t)u));
+  for (int h = 0; h < 0x7c00; h++) {
+    const float mid = (float)((table[h] + table[h + 1]) / 2);
+    const float cand[4] = {mid, nextafterf(mid, 0), nextafterf(mid, INFINITY), (float)table[h]};
+    for (int c = 0; c < 4; c++) expect_narrow(cand[c]), expect_narrow(-cand[c]);
+  }
+  printf("binary16 conversions: %s\n", FV_F16_HW ? "instructions" : "portable C");
+  assert_int_equal(mismatches, 0);
+}
+
+/* The array forms at the model's edges: values and the saturation count of
+ * fv_round_f16_ref, odd lengths included. */
+static void test_array_conversions(void **state) {
+  (void)state;
+  float x[] = {1.0f, 0.1f, 65504.0f, 65519.0f, 65520.0f, -65520.0f, 1e6f, -1e30f, INFINITY, -INFINITY, NAN, -0.0f, 1e-8f, 3.0f, -7.5e-6f};
+  enum { N = sizeof x / sizeof x[0] };
+  uint16_t h[N];
+  float r[N], back[N];
+  memcpy(r, x, sizeof r);
+  assert_int_equal(fv_f32_to_f16_ref(x, N, h), fv_round_f16_ref(r, N));
+  fv_f16_to_f32_ref(h, N, back);
+  for (int i = 0; i < N; i++) assert_true(isnan(r[i]) ? isnan(back[i]) : bits(back[i]) == bits(r[i]));
+}
+
 int main(void) {
   const struct CMUnitTest tests[] = {
       cmocka_unit_test(test_decode_all_65536),       cmocka_unit_test(test_encode_sampled_floats),
       cmocka_unit_test(test_encode_every_boundary),  cmocka_unit_test(test_named_values),
-      cmocka_unit_test(test_round_and_saturate),
+      cmocka_unit_test(test_round_and_saturate),     cmocka_unit_test(test_widen_narrow_match_the_reference),
+      cmocka_unit_test(test_array_conversions),
   };
   return cmocka_run_group_tests(tests, NULL, NULL);
 }
