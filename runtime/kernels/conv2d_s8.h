@@ -17,8 +17,8 @@
  * ARMv7 (all Fovea targets are little-endian) as long as the isa matches.
  *
  * Variants (isa): the int8 kernels exist for REF, AVX2, AVX512VNNI, NEON and
- * NEONDOT; the f32 kernels for REF, AVX512F and NEON; the f16 kernels for REF
- * and NEONFP16.  REF is portable scalar C and is always available; the others
+ * NEONDOT; the f32 kernels for REF, AVX512F and NEON; the f16 kernels for REF,
+ * AVX512F (vcvtph2ps/vcvtps2ph) and NEONFP16.  REF is portable scalar C and is always available; the others
  * are compiled in when the translation unit's target flags allow (see the
  * guards in each conv2d_*_<isa>.c) and, on x86, the CPU supports them. */
 #ifndef FV_RUNTIME_CONV2D_S8_H
@@ -35,7 +35,7 @@ typedef enum fv_conv_isa {
   FV_ISA_AVX512VNNI,  /* int8: vpdpbusd (AVX-512 F/BW/VL + VNNI) */
   FV_ISA_NEON,        /* int8: vmlal_lane_s16 (A53, ARMv7); f32: FMLA by element */
   FV_ISA_NEONDOT,     /* int8: SDOT by element (A55/A76/A78) */
-  FV_ISA_AVX512F,     /* f32: vfmadd with embedded broadcast */
+  FV_ISA_AVX512F,     /* f32: vfmadd with embedded broadcast; f16: the same on widened binary16 */
   FV_ISA_NEONFP16,    /* f16 storage, fp32 arithmetic (FCVTL / FCVTN) */
 } fv_conv_isa;
 #define FV_CONV_ISA_COUNT 7
@@ -222,5 +222,6 @@ fv_conv2d_f32_run_fn fv_conv2d_f32_neon_kernel(void);
 typedef void (*fv_conv2d_f16_run_fn)(const fv_conv_layout *L, const fv_conv2d_params *g, const void *packed,
                                      const uint16_t *x, uint16_t *y, int oy_begin, int oy_end, void *scratch);
 fv_conv2d_f16_run_fn fv_conv2d_f16_neonfp16_kernel(void);
+fv_conv2d_f16_run_fn fv_conv2d_f16_avx512_kernel(void);
 
 #endif

@@ -44,6 +44,7 @@ int fv_conv_layout_init(fv_conv_layout *L, fv_conv_isa isa, fv_conv_dtype dt, co
     switch (isa) {
     case FV_ISA_REF: kg = 1, elem = 4, welem = 2, nr = 1, pad_oc = 0; break;
     case FV_ISA_NEONFP16: kg = 1, elem = 4, welem = 4, nr = 8, pad_oc = 1; break;  /* weights widened */
+    case FV_ISA_AVX512F: kg = 1, elem = 4, welem = 4, nr = 8, pad_oc = 0; break;   /* as f32 avx512f */
     default: return -1;
     }
     break;
@@ -483,13 +484,21 @@ int fv_conv2d_f32_run(fv_conv_isa isa, const fv_conv2d_params *g, const void *pa
   return 0;
 }
 
-static int f16_cpu_isa(fv_conv_isa isa) {
-  return isa == FV_ISA_REF || (isa == FV_ISA_NEONFP16 && fv_conv2d_f16_neonfp16_kernel() != NULL);
+static fv_conv2d_f16_run_fn f16_kernel(fv_conv_isa isa) {
+  switch (isa) {
+  case FV_ISA_AVX512F: return cpu_has(isa) ? fv_conv2d_f16_avx512_kernel() : NULL;
+  case FV_ISA_NEONFP16: return fv_conv2d_f16_neonfp16_kernel();
+  default: return NULL;
+  }
 }
+
+static int f16_cpu_isa(fv_conv_isa isa) { return isa == FV_ISA_REF || f16_kernel(isa) != NULL; }
 
 int fv_conv2d_f16_isa_available(fv_conv_isa isa) { return f16_cpu_isa(isa); }
 
-fv_conv_isa fv_conv2d_f16_best_isa(void) { return f16_cpu_isa(FV_ISA_NEONFP16) ? FV_ISA_NEONFP16 : FV_ISA_REF; }
+fv_conv_isa fv_conv2d_f16_best_isa(void) {
+  return f16_cpu_isa(FV_ISA_AVX512F) ? FV_ISA_AVX512F : f16_cpu_isa(FV_ISA_NEONFP16) ? FV_ISA_NEONFP16 : FV_ISA_REF;
+}
 
 size_t fv_conv2d_f16_packed_size(fv_conv_isa isa, const fv_conv2d_params *g) {
   fv_conv_layout L;
@@ -520,6 +529,6 @@ int fv_conv2d_f16_run(fv_conv_isa isa, const fv_conv2d_params *g, const void *pa
           y[((size_t)oc * g->out_h + oy) * g->out_w + ox] = f16_saturate(float_ref_pixel(&L, g, packed, x, oc, oy, ox));
     return 0;
   }
-  if (oy_begin < oy_end) fv_conv2d_f16_neonfp16_kernel()(&L, g, packed, x, y, oy_begin, oy_end, scratch);
+  if (oy_begin < oy_end) f16_kernel(isa)(&L, g, packed, x, y, oy_begin, oy_end, scratch);
   return 0;
 }
