@@ -25,12 +25,14 @@ typedef struct emitter {
   fv_conv_isa s8_isa;          /* the optimized int8 convolution the board runs */
   fv_conv_isa f32_isa;         /* and the fp32 one (FV_ISA_REF: the reference kernel) */
   size_t scratch;              /* bytes of kernel scratch after the planned arena */
+  fv_conv_isa f16_isa;         /* the fp16 convolution (binary16 storage) the board runs */
 } emitter;
 
 enum family {
   K_CONV_F32 = 1 << 0, K_CONV_S8 = 1 << 1, K_POOL_F32 = 1 << 2, K_POOL_S8 = 1 << 3, K_RESIZE = 1 << 4,
   K_SHUFFLE = 1 << 5, K_COPY = 1 << 6, K_BINARY_F32 = 1 << 7, K_UNARY_F32 = 1 << 8, K_ELTWISE_S8 = 1 << 9,
   K_QUANTIZE = 1 << 10, K_FP16 = 1 << 11, K_CONV_S8_FAST = 1 << 12, K_CONV_F32_FAST = 1 << 13,
+  K_CONV_F16_FAST = 1 << 14,
 };
 
 static const struct { unsigned family; const char *file; } family_files[] = {
@@ -41,7 +43,7 @@ static const struct { unsigned family; const char *file; } family_files[] = {
     {K_SHUFFLE, "runtime/kernels/shuffle_ref.c"},     {K_COPY, "runtime/kernels/copy_ref.c"},
     {K_BINARY_F32, "runtime/kernels/binary_f32_ref.c"}, {K_UNARY_F32, "runtime/kernels/unary_f32_ref.c"},
     {K_ELTWISE_S8, "runtime/kernels/eltwise_s8_ref.c"}, {K_QUANTIZE, "runtime/kernels/quantize_ref.c"},
-    {K_FP16, "runtime/fp16.c"},
+    {K_FP16, "runtime/fp16.c"}, {K_FP16, "runtime/kernels/convert_f16_ref.c"}, {K_FP16, "runtime/kernels/quantize_ref.c"},
     /* the dispatcher references every variant; each compiles to nothing off its ISA */
     {K_CONV_S8_FAST, "runtime/kernels/conv2d_s8.h"}, {K_CONV_S8_FAST, "runtime/kernels/conv2d_s8_pack.c"},
     {K_CONV_S8_FAST, "runtime/kernels/conv2d_s8_ref.c"}, {K_CONV_S8_FAST, "runtime/kernels/conv_geometry.h"},
@@ -49,6 +51,7 @@ static const struct { unsigned family; const char *file; } family_files[] = {
     {K_CONV_S8_FAST, "runtime/kernels/conv2d_s8_neon.c"}, {K_CONV_S8_FAST, "runtime/kernels/conv2d_s8_neondot.c"},
     {K_CONV_S8_FAST, "runtime/kernels/conv2d_f32_ref.c"}, {K_CONV_S8_FAST, "runtime/kernels/conv2d_f32_avx512.c"},
     {K_CONV_S8_FAST, "runtime/kernels/conv2d_f32_neon.c"}, {K_CONV_S8_FAST, "runtime/kernels/conv2d_f16_neonfp16.c"},
+    {K_CONV_S8_FAST, "runtime/kernels/conv2d_f16_avx512.c"},
     {K_CONV_S8_FAST, "runtime/kernels/unary_f32_ref.c"}, {K_CONV_S8_FAST, "runtime/fp16.c"},
     {K_CONV_F32_FAST, "runtime/kernels/conv2d_s8.h"}, {K_CONV_F32_FAST, "runtime/kernels/conv2d_s8_pack.c"},
     {K_CONV_F32_FAST, "runtime/kernels/conv2d_s8_ref.c"}, {K_CONV_F32_FAST, "runtime/kernels/conv_geometry.h"},
@@ -56,12 +59,21 @@ static const struct { unsigned family; const char *file; } family_files[] = {
     {K_CONV_F32_FAST, "runtime/kernels/conv2d_s8_neon.c"}, {K_CONV_F32_FAST, "runtime/kernels/conv2d_s8_neondot.c"},
     {K_CONV_F32_FAST, "runtime/kernels/conv2d_f32_ref.c"}, {K_CONV_F32_FAST, "runtime/kernels/conv2d_f32_avx512.c"},
     {K_CONV_F32_FAST, "runtime/kernels/conv2d_f32_neon.c"}, {K_CONV_F32_FAST, "runtime/kernels/conv2d_f16_neonfp16.c"},
+    {K_CONV_F32_FAST, "runtime/kernels/conv2d_f16_avx512.c"},
     {K_CONV_F32_FAST, "runtime/kernels/unary_f32_ref.c"}, {K_CONV_F32_FAST, "runtime/fp16.c"},
+    {K_CONV_F16_FAST, "runtime/kernels/conv2d_s8.h"}, {K_CONV_F16_FAST, "runtime/kernels/conv2d_s8_pack.c"},
+    {K_CONV_F16_FAST, "runtime/kernels/conv2d_s8_ref.c"}, {K_CONV_F16_FAST, "runtime/kernels/conv_geometry.h"},
+    {K_CONV_F16_FAST, "runtime/kernels/conv2d_s8_avx2.c"}, {K_CONV_F16_FAST, "runtime/kernels/conv2d_s8_avx512vnni.c"},
+    {K_CONV_F16_FAST, "runtime/kernels/conv2d_s8_neon.c"}, {K_CONV_F16_FAST, "runtime/kernels/conv2d_s8_neondot.c"},
+    {K_CONV_F16_FAST, "runtime/kernels/conv2d_f32_ref.c"}, {K_CONV_F16_FAST, "runtime/kernels/conv2d_f32_avx512.c"},
+    {K_CONV_F16_FAST, "runtime/kernels/conv2d_f32_neon.c"}, {K_CONV_F16_FAST, "runtime/kernels/conv2d_f16_neonfp16.c"},
+    {K_CONV_F16_FAST, "runtime/kernels/conv2d_f16_avx512.c"},
+    {K_CONV_F16_FAST, "runtime/kernels/unary_f32_ref.c"}, {K_CONV_F16_FAST, "runtime/fp16.c"},
 };
 
 static const char *const always_files[] = {
     "include/fovea/kernels.h", "include/fovea/fixedpoint.h", "include/fovea/fp16.h", "include/fovea/model.h",
-    "include/fovea/status.h",  "runtime/platform/npy_frame.c", "runtime/platform/npy_frame.h",
+    "include/fovea/status.h",  "runtime/fp16.c", "runtime/platform/npy_frame.c", "runtime/platform/npy_frame.h",
     "runtime/platform/plat_error.c", "runtime/platform/plat_error.h",
 };
 
@@ -92,8 +104,9 @@ static void off_name(const fv_graph *g, int t, char *out, size_t size) {
   snprintf(out, size, "OFF_T%d%s%s", t, id[0] ? "_" : "", id);
 }
 
-static const char *ctype(fv_storage s) { return s == FV_STORE_S8 ? "int8_t" : "float"; }
-static int elem_bytes(fv_storage s) { return s == FV_STORE_S8 ? 1 : 4; }
+/* fp16 tensors are binary16 bit patterns (docs/numerics.md) */
+static const char *ctype(fv_storage s) { return s == FV_STORE_S8 ? "int8_t" : s == FV_STORE_F16 ? "uint16_t" : "float"; }
+static int elem_bytes(fv_storage s) { return s == FV_STORE_S8 ? 1 : s == FV_STORE_F16 ? 2 : 4; }
 
 /* Expression for tensor t's memory: a weight array or a typed pointer into the arena/state. */
 static void buf_expr(const emitter *e, int t, char *out, size_t size) {
@@ -107,6 +120,14 @@ static void buf_expr(const emitter *e, int t, char *out, size_t size) {
   off_name(e->g, t, off, sizeof off);
   const char *region = b >= 0 && e->plan->bufs[b].region == FV_REGION_STATE ? "S" : "A";
   snprintf(out, size, "((%s *)(%s + %s))", ctype(ts->storage), region, off);
+}
+
+/* Input k of node n: buf_expr, except that a constant read by an fp16 node is
+ * its binary16 copy (t<index>_h, emitted by emit_constants). */
+static void operand_expr(const emitter *e, const fv_node *n, int k, char *out, size_t size) {
+  const int t = n->inputs[k];
+  if (e->g->tensors[t].data && n->precision == FV_STORE_F16 && n->op != FV_OP_CONVERT) snprintf(out, size, "t%d_h", t);
+  else buf_expr(e, t, out, size);
 }
 
 /* A float literal that reads back as exactly v. */
@@ -136,19 +157,20 @@ static void shape_text(const fv_graph *g, int t, char *out, size_t size) {
 
 /* --- weights.c -------------------------------------------------------------------- */
 
-typedef enum { A_F32, A_S8, A_S32, A_RQ, A_U8 } array_kind;
+typedef enum { A_F32, A_S8, A_S32, A_RQ, A_U8, A_F16 } array_kind;
 
 static void emit_array(emitter *e, const char *name, array_kind k, const void *data, int64_t n) {
-  static const char *const types[] = {"float", "int8_t", "int32_t", "fv_requant", "uint8_t"};
+  static const char *const types[] = {"float", "int8_t", "int32_t", "fv_requant", "uint8_t", "uint16_t"};
   fprintf(e->w, "\nconst %s %s[%lld] FV_ALIGNED = {", types[k], name, (long long)(n ? n : 1));
   for (int64_t i = 0; i < n; i++) {
-    if (i % (k == A_RQ ? 4 : k == A_U8 ? 24 : 12) == 0) fputs("\n  ", e->w);
+    if (i % (k == A_RQ ? 4 : k == A_U8 || k == A_F16 ? 24 : 12) == 0) fputs("\n  ", e->w);
     switch (k) {
     case A_F32: print_float(e->w, ((const float *)data)[i]); break;
     case A_S8: fprintf(e->w, "%d", ((const int8_t *)data)[i]); break;
     case A_S32: fprintf(e->w, "%d", ((const int32_t *)data)[i]); break;
     case A_RQ: fprintf(e->w, "{%d, %d}", ((const fv_requant *)data)[i].m, ((const fv_requant *)data)[i].n); break;
     case A_U8: fprintf(e->w, "%u", ((const uint8_t *)data)[i]); break;
+    case A_F16: fprintf(e->w, "0x%04x", ((const uint16_t *)data)[i]); break;
     }
     fputs(i + 1 < n ? ", " : "", e->w);
   }
@@ -186,6 +208,48 @@ static void s8_conv_params(const fv_graph *g, const fv_node *n, fv_conv2d_s8_par
                .pad_left = n->attrs.pads[1], .dil_h = n->attrs.dilation[0], .dil_w = n->attrs.dilation[1], .act = n->act},
       .in_zp = x->q.zero_point, .out_zp = y->q.zero_point, .out_min = n->s8->out_min, .out_max = n->s8->out_max,
       .bias = n->s8->bias, .rq_pos = n->s8->rq_pos, .rq_neg = n->s8->rq_neg};
+}
+
+/* fp16 constant operand t as binary16, t<index>_h: rounded once, saturating, as
+ * the interpreter rounds it (emitted bit 2; bit 1 is its float t<index>_const). */
+static void emit_f16_const(emitter *e, int t, char *emitted) {
+  if (emitted[t] & 2) return;
+  emitted[t] |= 2;
+  const fv_tensor *ts = &e->g->tensors[t];
+  int64_t count = fv_tensor_count(ts);
+  uint16_t *h = malloc((size_t)(count ? count : 1) * sizeof *h);
+  if (!h) return;
+  fv_f32_to_f16_ref(ts->data, (size_t)count, h);
+  char name[64];
+  snprintf(name, sizeof name, "t%d_h", t);
+  emit_array(e, name, A_F16, h, count);
+  free(h);
+}
+
+/* An fp16 Conv's weights (n->f16_weights, already binary16 values) and bias
+ * (rounded once), packed for the board's f16 kernel as n<index>_packed. */
+static void emit_f16_conv_blob(emitter *e, int ni) {
+  const fv_graph *g = e->g;
+  const fv_node *n = &g->nodes[ni];
+  fv_conv2d_params geom;
+  f32_conv_params(g, n, &geom);
+  const size_t nw = (size_t)fv_tensor_count(&g->tensors[n->inputs[1]]);
+  const float *bias = n->num_inputs > 2 && n->inputs[2] >= 0 ? g->tensors[n->inputs[2]].data : NULL;
+  uint16_t *w = malloc((nw ? nw : 1) * sizeof *w), *b = malloc((size_t)geom.out_c * sizeof *b);
+  size_t size = fv_conv2d_f16_packed_size(e->f16_isa, &geom);
+  void *blob = size ? aligned_alloc(FV_CONV_ALIGN, (size + FV_CONV_ALIGN - 1) / FV_CONV_ALIGN * FV_CONV_ALIGN) : NULL;
+  if (w && b && blob) {
+    fv_f32_to_f16_ref(n->f16_weights, nw, w);
+    if (bias) fv_f32_to_f16_ref(bias, (size_t)geom.out_c, b);
+    if (!fv_conv2d_f16_pack(e->f16_isa, &geom, w, bias ? b : NULL, blob)) {
+      char name[64];
+      snprintf(name, sizeof name, "n%d_packed", ni);
+      emit_array(e, name, A_U8, blob, (int64_t)size);
+      size_t scratch = fv_conv2d_f16_scratch_size(e->f16_isa, &geom, geom.out_h);
+      if (scratch > e->scratch) e->scratch = scratch;
+    }
+  }
+  free(w), free(b), free(blob);
 }
 
 /* Constant operands as the node reads them, named t<index>_const (node-specific
@@ -248,9 +312,8 @@ static void emit_constants(emitter *e, int ni, char *emitted) {
   for (int k = 0; reads_values && k < n->num_inputs; k++) {
     int t = n->inputs[k];
     if (t < 0 || !g->tensors[t].data || g->tensors[t].dtype != FV_DTYPE_FLOAT32) continue;
-    if (n->op == FV_OP_CONV && k == 1 && n->precision == FV_STORE_F16) {
-      snprintf(name, sizeof name, "n%d_w", ni);
-      emit_array(e, name, A_F32, n->f16_weights, fv_tensor_count(&g->tensors[t]));
+    if (n->op == FV_OP_CONV && n->precision == FV_STORE_F16) {  /* weights and bias go into the packed blob */
+      if (k == 1) emit_f16_conv_blob(e, ni);
       continue;
     }
     if (n->op == FV_OP_CONV && k == 1 && n->precision == FV_STORE_F32 && e->f32_isa != FV_ISA_REF) {
@@ -268,14 +331,17 @@ static void emit_constants(emitter *e, int ni, char *emitted) {
       free(blob);
       continue;
     }
-    if (emitted[t]) continue;
-    emitted[t] = 1;
+    if (n->precision == FV_STORE_F16) {
+      emit_f16_const(e, t, emitted);
+      continue;
+    }
+    if (emitted[t] & 1) continue;
+    emitted[t] |= 1;
     snprintf(name, sizeof name, "t%d_const", t);
     int64_t count = fv_tensor_count(&g->tensors[t]);
     float *v = malloc((size_t)(count ? count : 1) * sizeof *v);
     if (!v) continue;
     memcpy(v, g->tensors[t].data, (size_t)count * sizeof *v);
-    if (n->precision == FV_STORE_F16) fv_round_f16_ref(v, (size_t)count);  /* fp16 constants, bias included */
     emit_array(e, name, A_F32, v, count);
     free(v);
   }
@@ -307,6 +373,7 @@ static const char *isa_enum(fv_conv_isa isa) {
   case FV_ISA_NEON: return "FV_ISA_NEON";
   case FV_ISA_NEONDOT: return "FV_ISA_NEONDOT";
   case FV_ISA_AVX512F: return "FV_ISA_AVX512F";
+  case FV_ISA_NEONFP16: return "FV_ISA_NEONFP16";
   default: return "FV_ISA_REF";
   }
 }
@@ -322,6 +389,14 @@ static fv_conv_isa board_f32_isa(const fv_board *b) {
   return FV_ISA_NEON;
 }
 
+/* fp16 (binary16 storage, fp32 arithmetic): neonfp16 needs only the FCVTL/FCVTN
+ * conversions, which every AArch64 core has; ARMv7 boards build without
+ * __fp16, so they run the scalar REF variant. */
+static fv_conv_isa board_f16_isa(const fv_board *b) {
+  if (!b || !strcmp(b->arch, "x86_64")) return fv_conv2d_f16_best_isa();
+  return !strcmp(b->arch, "aarch64") ? FV_ISA_NEONFP16 : FV_ISA_REF;
+}
+
 static const char *binary_name(fv_op op) {
   switch (op) {
   case FV_OP_SUB: return "FV_BINARY_SUB";
@@ -334,6 +409,22 @@ static const char *binary_name(fv_op op) {
   }
 }
 
+/* A Convert to or from binary16 storage (the other side f32 or s8), with the
+ * interpreter's arithmetic: round once saturating; widen exactly. */
+static void emit_convert_f16(emitter *e, const fv_node *n, const char *x, const char *y) {
+  const fv_tensor *xt = &e->g->tensors[n->inputs[0]], *yt = &e->g->tensors[n->outputs[0]];
+  const long long count = (long long)fv_tensor_count(yt);
+  char fb[40];
+  if (xt->storage == FV_STORE_S8)
+    fprintf(e->c, "    fv_dequantize_s8_f16_ref(%s, %lld, %s, %d, %s);\n", x, count, float_lit(xt->q.scale, fb), xt->q.zero_point, y);
+  else if (yt->storage == FV_STORE_S8)
+    fprintf(e->c, "    fv_quantize_f16_s8_ref(%s, %lld, %s, %d, %s);\n", x, count, float_lit(yt->q.scale, fb), yt->q.zero_point, y);
+  else if (xt->storage == FV_STORE_F32) fprintf(e->c, "    fv_f32_to_f16_ref(%s, %lld, %s);\n", x, count, y);
+  else if (yt->storage == FV_STORE_F32) fprintf(e->c, "    fv_f16_to_f32_ref(%s, %lld, %s);\n", x, count, y);
+  else fprintf(e->c, "    memcpy(%s, %s, %lld);\n", y, x, count * 2);
+  e->used |= K_FP16;
+}
+
 static fv_status emit_node(emitter *e, int ni, fv_error *err) {
   const fv_graph *g = e->g;
   const fv_node *n = &g->nodes[ni];
@@ -341,9 +432,9 @@ static fv_status emit_node(emitter *e, int ni, fv_error *err) {
   int s8 = n->precision == FV_STORE_S8 && n->op != FV_OP_CONVERT;
   const fv_tensor *yt = &g->tensors[n->outputs[0]];
   char x[160], y[160], b[160] = "", shape[64];
-  buf_expr(e, n->inputs[0], x, sizeof x);
+  operand_expr(e, n, 0, x, sizeof x);
   buf_expr(e, n->outputs[0], y, sizeof y);
-  if (n->num_inputs > 1 && n->inputs[1] >= 0) buf_expr(e, n->inputs[1], b, sizeof b);
+  if (n->num_inputs > 1 && n->inputs[1] >= 0) operand_expr(e, n, 1, b, sizeof b);
   shape_text(g, n->outputs[0], shape, sizeof shape);
   int64_t xd[4], yd[4], bd[4] = {1, 1, 1, 1};
   dims4(g, n->inputs[0], xd);
@@ -376,6 +467,11 @@ static fv_status emit_node(emitter *e, int ni, fv_error *err) {
         fprintf(c, "    fv_conv2d_s8_ref(&p, %s, n%d_w, %s);\n", x, ni, y);
         e->used |= K_CONV_S8;
       }
+    } else if (n->precision == FV_STORE_F16) {  /* weights and bias in the blob (emit_f16_conv_blob) */
+      fputs("    static const fv_conv2d_params p = ", c);
+      conv_geom(c, g, n);
+      fprintf(c, ";\n    run_conv_f16(ctx, %s, &p, n%d_packed, %s, %s, %d);\n", isa_enum(e->f16_isa), ni, x, y, (int)yd[2]);
+      e->used |= K_CONV_F16_FAST;
     } else {
       char bias[160] = "NULL", w[160];
       if (n->num_inputs > 2 && n->inputs[2] >= 0) buf_expr(e, n->inputs[2], bias, sizeof bias);
@@ -405,7 +501,7 @@ static fv_status emit_node(emitter *e, int ni, fv_error *err) {
               yt->q.zero_point, x, y);
       e->used |= K_POOL_S8;
     } else {
-      fprintf(c, "    fv_pool2d_f32_ref(&p, %s, %s);\n", x, y);
+      fprintf(c, "    fv_pool2d_%s_ref(&p, %s, %s);\n", n->precision == FV_STORE_F16 ? "f16" : "f32", x, y);
       e->used |= K_POOL_F32;
     }
     break;
@@ -418,7 +514,7 @@ static fv_status emit_node(emitter *e, int ni, fv_error *err) {
     print_float(c, n->attrs.scale_w);
     fputs("};\n", c);
     if (n->attrs.resize_mode == FV_RESIZE_NEAREST) fprintf(c, "    fv_resize_nearest_ref(&p, %lld, %s, %s);\n", (long long)pad_or_elem, x, y);
-    else fprintf(c, "    fv_resize_f32_ref(&p, %s, %s);\n", x, y);
+    else fprintf(c, "    fv_resize_%s_ref(&p, %s, %s);\n", n->precision == FV_STORE_F16 ? "f16" : "f32", x, y);
     e->used |= K_RESIZE;
     break;
   case FV_OP_CONCAT: {
@@ -428,7 +524,7 @@ static fv_status emit_node(emitter *e, int ni, fv_error *err) {
     for (int k = 0; k < n->num_inputs; k++) {
       char xk[160], dn[16];
       int64_t d[4];
-      buf_expr(e, n->inputs[k], xk, sizeof xk);
+      operand_expr(e, n, k, xk, sizeof xk);
       dims4(g, n->inputs[k], d);
       int64_t inner = 1;
       for (int i = axis + 1; i < 4; i++) inner *= d[i];
@@ -473,6 +569,7 @@ static fv_status emit_node(emitter *e, int ni, fv_error *err) {
     emit_dims(e, "yd", yd);
     emit_dims(e, "before", n->attrs.pad_before);
     if (s8) fprintf(c, "    static const int8_t value = %d;\n", n->s8->pad_value);
+    else if (n->precision == FV_STORE_F16) fprintf(c, "    static const uint16_t value = 0x%04x;\n", fv_f16_narrow(n->attrs.pad_value));
     else {
       fputs("    static const float value = ", c);
       print_float(c, n->attrs.pad_value);
@@ -487,6 +584,10 @@ static fv_status emit_node(emitter *e, int ni, fv_error *err) {
   case FV_OP_CONVERT: {
     const fv_tensor *xt = &g->tensors[n->inputs[0]];
     char fb[40];
+    if (xt->storage == FV_STORE_F16 || yt->storage == FV_STORE_F16) {
+      emit_convert_f16(e, n, x, y);
+      break;
+    }
     if (yt->storage == FV_STORE_S8) {
       fprintf(c, "    fv_quantize_s8_ref(%s, %lld, %s, %d, %s);\n", x, (long long)count, float_lit(yt->q.scale, fb), yt->q.zero_point, y);
     } else {
@@ -523,7 +624,8 @@ static fv_status emit_node(emitter *e, int ni, fv_error *err) {
       }
       e->used |= K_ELTWISE_S8;
     } else {
-      fprintf(c, "    fv_binary_f32_ref(%s, %s, ad, %s, bd, %s, yd);\n", binary_name(n->op), x, b, y);
+      fprintf(c, "    fv_binary_%s_ref(%s, %s, ad, %s, bd, %s, yd);\n", n->precision == FV_STORE_F16 ? "f16" : "f32",
+              binary_name(n->op), x, b, y);
       e->used |= K_BINARY_F32;
     }
     break;
@@ -541,15 +643,13 @@ static fv_status emit_node(emitter *e, int ni, fv_error *err) {
       print_float(c, a.alpha);
       fputs(", ", c);
       print_float(c, a.beta);
-      fprintf(c, "};\n    fv_unary_f32_ref(act, %s, %s, %lld);\n", x, y, (long long)count);
+      fprintf(c, "};\n    fv_unary_%s_ref(act, %s, %s, %lld);\n", n->precision == FV_STORE_F16 ? "f16" : "f32", x, y,
+              (long long)count);
       e->used |= K_UNARY_F32;
     }
     break;
   }
-  if (n->precision == FV_STORE_F16 && n->op != FV_OP_CONVERT) {
-    fprintf(c, "    fv_round_f16_ref(%s, %lld);\n", y, (long long)count);
-    e->used |= K_FP16;
-  }
+  if (n->precision == FV_STORE_F16) e->used |= K_FP16;  /* every fp16 kernel rounds through fp16.h */
   fprintf(c, "    FV_LAYER_END(%d);\n  }\n  FV_AFTER_LAYER(%d);\n", e->plan->node_step[ni], e->plan->node_step[ni]);
   return FV_OK;
 }
@@ -639,11 +739,26 @@ static void emit_io_table(FILE *c, const fv_graph *g, const char *name, const in
   fputs("};\n", c);
 }
 
+/* run_conv_f16: an fp16 convolution's output rows split over the pool, as run_conv_f32. */
+static void emit_conv_f16_runner(FILE *c) {
+  fputs("typedef struct conv_f16_job {\n  fv_conv_isa isa;\n  const fv_conv2d_params *p;\n  const void *packed;\n"
+        "  const uint16_t *x;\n  uint16_t *y;\n  int rows;\n  unsigned char *scratch;\n} conv_f16_job;\n\n"
+        "static void conv_f16_rows(void *arg, int worker) {\n  const conv_f16_job *j = arg;\n"
+        "  int r0 = j->rows * worker / FV_THREADS, r1 = j->rows * (worker + 1) / FV_THREADS;\n"
+        "  fv_conv2d_f16_run(j->isa, j->p, j->packed, j->x, j->y, r0, r1, j->scratch + (size_t)worker * MODEL_SCRATCH_BYTES);\n}\n\n"
+        "static void run_conv_f16(model_context *ctx, fv_conv_isa isa, const fv_conv2d_params *p, const void *packed,\n"
+        "                         const uint16_t *x, uint16_t *y, int rows) {\n"
+        "  conv_f16_job j = {isa, p, packed, x, y, rows, ctx->arena + MODEL_SCRATCH_OFFSET};\n"
+        "#if FV_THREADS > 1\n  ctx->pool.job = conv_f16_rows;\n  ctx->pool.arg = &j;\n  pthread_barrier_wait(&ctx->pool.start);\n"
+        "  conv_f16_rows(&j, 0);\n  pthread_barrier_wait(&ctx->pool.done);\n#else\n  conv_f16_rows(&j, 0);\n#endif\n}\n\n", c);
+}
+
 fv_status fv_emit(const fv_graph *g, const fv_mem_plan *plan, const fv_emit_opts *o, const char *dir, fv_error *err) {
   fv_status st = make_dirs(dir, err);
   if (st) return st;
   FILE *body = tmpfile();  /* the layer calls, written before the header that precedes them */
-  emitter e = {g, plan, o, tmpfile(), tmpfile(), tmpfile(), 0, board_s8_isa(o->board), board_f32_isa(o->board), 0};
+  emitter e = {g, plan, o, tmpfile(), tmpfile(), tmpfile(), 0, board_s8_isa(o->board), board_f32_isa(o->board), 0,
+               board_f16_isa(o->board)};
   char *emitted = calloc((size_t)g->num_tensors + 1, 1);
   int *ins = malloc(sizeof(int) * (size_t)(g->num_inputs + 1)), *outs = malloc(sizeof(int) * (size_t)(g->num_outputs + 1));
   if (!e.c || !e.w || !e.h || !body || !emitted || !ins || !outs) {
@@ -671,7 +786,8 @@ fv_status fv_emit(const fv_graph *g, const fv_mem_plan *plan, const fv_emit_opts
           plan->lower_bound ? (double)plan->arena_size / (double)plan->lower_bound : 1.0, (long long)plan->state_size,
           plan->num_steps);
   fprintf(c, "#include <math.h>\n#include <stdint.h>\n#include <string.h>\n\n#include \"fovea/fp16.h\"\n#include \"fovea/kernels.h\"\n"
-          "%s#include \"model.h\"\n#include \"weights.h\"\n\n", e.used & (K_CONV_S8_FAST | K_CONV_F32_FAST) ? "#include \"conv2d_s8.h\"\n" : "");
+          "%s#include \"model.h\"\n#include \"weights.h\"\n\n",
+          e.used & (K_CONV_S8_FAST | K_CONV_F32_FAST | K_CONV_F16_FAST) ? "#include \"conv2d_s8.h\"\n" : "");
   int64_t scratch_off = (plan->arena_size + FV_PLAN_ALIGN - 1) / FV_PLAN_ALIGN * FV_PLAN_ALIGN;
   fprintf(c, "/* Convolution scratch (%s kernels), one slot per thread, after the planned buffers. */\n"
              "#define MODEL_SCRATCH_OFFSET %lld\n\n", fv_conv_isa_name(e.s8_isa), (long long)scratch_off);
@@ -685,7 +801,8 @@ fv_status fv_emit(const fv_graph *g, const fv_mem_plan *plan, const fv_emit_opts
     const fv_mem_buf *bf = &plan->bufs[b];
     fprintf(c, "#define %-40s %8lld  /* %s %s %s, %lld bytes, steps %d..%d */\n", off, (long long)bf->offset,
             bf->region == FV_REGION_STATE ? "state" : "arena", shape,
-            g->tensors[t].storage == FV_STORE_S8 ? "int8" : "float", (long long)bf->bytes, bf->first, bf->last);
+            g->tensors[t].storage == FV_STORE_S8 ? "int8" : g->tensors[t].storage == FV_STORE_F16 ? "binary16" : "float",
+            (long long)bf->bytes, bf->first, bf->last);
   }
   fputs("\n/* FV_ARENA_POISON: fill what dies after each step, so a wrong offset shows. */\n"
         "#ifdef FV_ARENA_POISON\nvoid fv_arena_poison(unsigned char *arena, int step);\n"
@@ -722,6 +839,7 @@ fv_status fv_emit(const fv_graph *g, const fv_mem_plan *plan, const fv_emit_opts
           "  conv_f32_job j = {isa, p, packed, x, y, rows, ctx->arena + MODEL_SCRATCH_OFFSET};\n"
           "#if FV_THREADS > 1\n  ctx->pool.job = conv_f32_rows;\n  ctx->pool.arg = &j;\n  pthread_barrier_wait(&ctx->pool.start);\n"
           "  conv_f32_rows(&j, 0);\n  pthread_barrier_wait(&ctx->pool.done);\n#else\n  conv_f32_rows(&j, 0);\n#endif\n}\n\n", c);
+  if (e.used & K_CONV_F16_FAST) emit_conv_f16_runner(c);
   if (e.used & K_CONV_S8_FAST) {
     fputs("typedef struct conv_job {\n  fv_conv_isa isa;\n  const fv_conv2d_s8_params *p;\n  const void *packed;\n"
           "  const int8_t *x;\n  int8_t *y;\n  int rows;\n  unsigned char *scratch;\n} conv_job;\n\n"
@@ -746,7 +864,7 @@ fv_status fv_emit(const fv_graph *g, const fv_mem_plan *plan, const fv_emit_opts
     const fv_tensor *ts = &g->tensors[t];
     if (ts->storage == FV_STORE_S8)
       fprintf(c, "  memset(S + %s, %d, %lld);  /* zero is the zero point */\n", off, ts->q.zero_point, (long long)fv_tensor_count(ts));
-    else fprintf(c, "  memset(S + %s, 0, %lld);\n", off, (long long)fv_tensor_count(ts) * 4);
+    else fprintf(c, "  memset(S + %s, 0, %lld);\n", off, (long long)fv_tensor_count(ts) * elem_bytes(ts->storage));
   }
   fputs("  (void)S;\n}\n\n", c);
   fputs("static int model_init(void *context, void *arena, void *state) {\n  model_context *ctx = context;\n"
@@ -784,8 +902,12 @@ fv_status fv_emit(const fv_graph *g, const fv_mem_plan *plan, const fv_emit_opts
       continue;
     }
     buf_expr(&e, t, expr, sizeof expr);
-    fprintf(c, "  memcpy(%s, inputs[%d], %lld);  /* %s */\n", expr, k++, (long long)fv_tensor_count(&g->tensors[t]) * 4,
-            g->tensors[t].name);
+    if (g->tensors[t].storage == FV_STORE_F16)  /* the interface stays float32 */
+      fprintf(c, "  fv_f32_to_f16_ref(inputs[%d], %lld, %s);  /* %s */\n", k++, (long long)fv_tensor_count(&g->tensors[t]), expr,
+              g->tensors[t].name), e.used |= K_FP16;
+    else
+      fprintf(c, "  memcpy(%s, inputs[%d], %lld);  /* %s */\n", expr, k++, (long long)fv_tensor_count(&g->tensors[t]) * 4,
+              g->tensors[t].name);
   }
   size_t body_size;
   char *body_text = slurp(body, &body_size);
@@ -814,6 +936,9 @@ fv_status fv_emit(const fv_graph *g, const fv_mem_plan *plan, const fv_emit_opts
     if (ts->storage == FV_STORE_S8)
       fprintf(c, "  fv_dequantize_s8_ref(%s, %lld, %s, %d, outputs[%d]);  /* %s */\n", expr, (long long)fv_tensor_count(ts),
               float_lit(ts->q.scale, fb), ts->q.zero_point, k++, ts->name), e.used |= K_QUANTIZE;
+    else if (ts->storage == FV_STORE_F16)
+      fprintf(c, "  fv_f16_to_f32_ref(%s, %lld, outputs[%d]);  /* %s */\n", expr, (long long)fv_tensor_count(ts), k++, ts->name),
+          e.used |= K_FP16;
     else fprintf(c, "  memcpy(outputs[%d], %s, %lld);  /* %s */\n", k++, expr, (long long)fv_tensor_count(ts) * 4, ts->name);
   }
   fputs("  return 0;\n}\n\n", c);

@@ -17,8 +17,8 @@ fv_status fv_generate(const fv_generate_opts *o, fv_generate_result *r, fv_error
   if (!st) st = fv_graph_insert_conversions(g, err);
   int *elem = st ? NULL : malloc(((size_t)g->num_tensors + 1) * sizeof *elem);
   if (!st && !elem) st = fv_fail(err, FV_ERR_NOMEM, "out of memory");
-  /* int8 tensors take a byte; fp32 and fp16 (binary16 values) are stored as float */
-  for (int t = 0; !st && t < g->num_tensors; t++) elem[t] = g->tensors[t].storage == FV_STORE_S8 ? 1 : 4;
+  /* int8 tensors take a byte, fp16 two (binary16 bit patterns), fp32 four */
+  if (!st) fv_plan_elem_sizes_from_storage(g, elem);
   fv_model_plan mp;
   int planned = 0;
   if (!st) {

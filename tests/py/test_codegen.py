@@ -159,8 +159,9 @@ def assert_close(a, b, what, rel_l2):
 
 @test
 def zoo_fp32_and_fp16_generated_match_their_references():
-    """fp16: the generated code calls the reference kernels in the reference's
-    order: 0 ULP.  fp32: the optimized convolutions fuse multiply-adds (one
+    """fp16: binary16 storage, every kernel computes docs/numerics.md's contract
+    (widen, fp32 in the reference's order, one rounding), the optimized
+    convolutions included: 0 ULP, also over 3 threads.  fp32: the optimized convolutions fuse multiply-adds (one
     rounding per tap instead of two, docs in runtime/kernels/conv2d_s8.h), so
     the bound is relative L2 <= 1e-5 against the fp32 reference."""
     for name in ["rdae8", "deepfocus"]:
@@ -177,8 +178,46 @@ def zoo_fp32_and_fp16_generated_match_their_references():
                 run_generated(d, os.path.join(fdir, "*"), out)
                 if prec == "fp16":
                     assert_same_outputs(out, ref, f"{name} {prec}", tol_ulp=0)
+                    sh(["make", "-s", "-C", d, "THREADS=3", "-B", "model_run_mt"])
+                    out_mt = os.path.join(tmp, "out_fp16_mt")
+                    run_generated(d, os.path.join(fdir, "*"), out_mt, binary="model_run_mt")
+                    assert_same_outputs(out_mt, ref, f"{name} fp16 with 3 threads", tol_ulp=0)
                 else:
                     assert_close(out, ref, f"{name} {prec}", 1e-5)
+
+
+def arena_bytes(d):
+    with open(os.path.join(d, "model.c")) as f:
+        for line in f:
+            if " * arena " in line:
+                return int(line.split()[2])
+    raise AssertionError(f"{d}/model.c: no arena line")
+
+
+@test
+def zoo_fp16_generated_bit_exact_under_qemu_and_half_the_arena():
+    """fp16 generated code on the Arm boards equals `fovea run --precision fp16`
+    bit for bit: the neonfp16 convolution on cortex-a76 and cortex-a53, the REF
+    one on armv7 (no __fp16 in its flags).  Its arena, binary16 storage, is at
+    most 0.6x the fp32 one (the float32 model edges and int8 nothing else)."""
+    for name in ["rdae8", "deepfocus"]:
+        model = os.path.join(ROOT, "models", name + ".onnx")
+        with tempfile.TemporaryDirectory() as tmp:
+            fdir = os.path.join(tmp, "frames")
+            zoo_frames(name, fdir, count=2)
+            ref = os.path.join(tmp, "ref")
+            sh([FOVEA, "run", model, "--precision", "fp16", "--frames", os.path.join(fdir, "*"), "--out", ref])
+            d32 = compile_model(model, "fp32", None, tmp, 48, 64)
+            for board in ([] if SANITIZE else ["a76", "a53", "armv7"]):
+                d = compile_model(model, "fp16", None, tmp, 48, 64, board)
+                isa = "FV_ISA_REF" if board == "armv7" else "FV_ISA_NEONFP16"
+                with open(os.path.join(d, "model.c")) as f:
+                    assert f"run_conv_f16(ctx, {isa}," in f.read(), f"{name} fp16 on {board}: not the {isa} convolution"
+                assert arena_bytes(d) <= 0.6 * arena_bytes(d32), f"{name}: fp16 arena {arena_bytes(d)} vs fp32 {arena_bytes(d32)}"
+                qemu = build(d, board)
+                out = os.path.join(tmp, f"out_{board}")
+                run_generated(d, os.path.join(fdir, "*"), out, qemu)
+                assert_same_outputs(out, ref, f"{name} fp16 on {board}", tol_ulp=0)
 
 
 @test
