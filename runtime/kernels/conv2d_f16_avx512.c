@@ -36,6 +36,7 @@ typedef struct tile_args {
   size_t plane;        /* out_h * out_w */
   int valid;           /* pixels to store */
   fv_activation act;
+  int fused;           /* act is one of activate()'s; else fv_unary_f32 on the fp32 results */
 } tile_args;
 
 /* acc += x * broadcast(*w), fused, one instruction (the intrinsic makes GCC 12
@@ -44,29 +45,25 @@ INLINE void fma_bcast(__m512 *acc, __m512 x, const float *w) {
   __asm__("vfmadd231ps %2%{1to16%}, %1, %0" : "+v"(*acc) : "v"(x), "m"(*w));
 }
 
-INLINE void store16(const tile_args *t, __m512 r, int v, int j) {
+/* Identity, ReLU, leaky ReLU and Clip in registers, as fv_unary_f32 does them. */
+INLINE __m512 activate(const tile_args *t, __m512 r) {
   const __m512 zero = _mm512_setzero_ps();
   switch (t->act.op) {
-  case FV_UNARY_IDENTITY: break;
-  case FV_UNARY_RELU: r = _mm512_max_ps(r, zero); break;  /* r > 0 ? r : 0, NaN -> 0 */
+  case FV_UNARY_RELU: return _mm512_max_ps(r, zero);  /* r > 0 ? r : 0, NaN -> 0 */
   case FV_UNARY_LEAKY_RELU:
-    r = _mm512_mask_blend_ps(_mm512_cmp_ps_mask(r, zero, _CMP_GE_OQ), _mm512_mul_ps(r, _mm512_set1_ps(t->act.alpha)), r);
-    break;
+    return _mm512_mask_blend_ps(_mm512_cmp_ps_mask(r, zero, _CMP_GE_OQ), _mm512_mul_ps(r, _mm512_set1_ps(t->act.alpha)), r);
   case FV_UNARY_CLIP: {
     const __m512 a = _mm512_set1_ps(t->act.alpha), b = _mm512_set1_ps(t->act.beta);
     r = _mm512_mask_blend_ps(_mm512_cmp_ps_mask(r, b, _CMP_GT_OQ), r, b);
-    r = _mm512_mask_blend_ps(_mm512_cmp_ps_mask(r, a, _CMP_LT_OQ), r, a);
-    break;
+    return _mm512_mask_blend_ps(_mm512_cmp_ps_mask(r, a, _CMP_LT_OQ), r, a);
   }
-  default: {  /* other activations: fv_unary_f32 in fp32, before the one rounding */
-    float tmp[16];
-    _mm512_storeu_ps(tmp, r);
-    for (int i = 0; i < 16; i++) tmp[i] = fv_unary_f32(t->act, tmp[i]);
-    r = _mm512_loadu_ps(tmp);
-    break;
+  default: return r;
   }
-  }
-  /* saturate at +-65504 (compares are false for NaN, which stays NaN), then round to nearest even */
+}
+
+/* Saturate at +-65504 (the compares are false for NaN, which stays NaN), round
+ * to nearest even, store the valid pixels. */
+INLINE void store16(const tile_args *t, __m512 r, int v, int j) {
   const __m512 m = _mm512_set1_ps(65504.0f), mn = _mm512_set1_ps(-65504.0f);
   r = _mm512_mask_blend_ps(_mm512_cmp_ps_mask(r, m, _CMP_GT_OQ), r, m);
   r = _mm512_mask_blend_ps(_mm512_cmp_ps_mask(r, mn, _CMP_LT_OQ), r, mn);
@@ -101,13 +98,28 @@ INLINE void tile(const tile_args *t, const int nr, const int mr) {
     MACJ(0) MACJ(1) MACJ(2) MACJ(3) MACJ(4) MACJ(5) MACJ(6) MACJ(7)
     w += nr;
   }
-#define STORE(v, j) if (LIVE(v, j)) store16(t, a##v##j, v, j);
-  ALL(STORE)
+  if (t->fused) {
+#define STORE(v, j) if (LIVE(v, j)) store16(t, activate(t, a##v##j), v, j);
+    ALL(STORE)
+  } else {
+    /* every accumulator goes to the stack before the first call, so none is live
+     * across fv_unary_f32 (zmm registers are caller-saved: the loop would spill) */
+    float buf[24][16];  /* mr * nr <= 24 (mr_of_nr) */
+#define SPILL(v, j) if (LIVE(v, j)) _mm512_storeu_ps(buf[(v) * nr + (j)], a##v##j);
+    ALL(SPILL)
+    for (int v = 0; v < mr; v++)
+      for (int j = 0; j < nr; j++) {
+        float *b = buf[v * nr + j];
+        for (int i = 0; i < 16; i++) b[i] = fv_unary_f32(t->act, b[i]);
+        store16(t, _mm512_loadu_ps(b), v, j);
+      }
+  }
 #undef INIT
 #undef LOADX
 #undef MAC
 #undef MACJ
 #undef STORE
+#undef SPILL
 }
 
 typedef void (*tile_fn)(const tile_args *);
@@ -168,7 +180,9 @@ static void run(const fv_conv_layout *L, const fv_conv2d_params *g, const void *
   memset(ring.base, 0, L->slot_bytes);
   const size_t plane = (size_t)g->out_h * g->out_w, block_stride = (size_t)L->ksteps * NR * 4;
   const int nvec = (g->out_w + 15) / 16, mr_tile = mr_of_nr[g->out_c < NR ? g->out_c : NR];
-  tile_args t = {.offs = ring.offs, .ksteps = L->ksteps, .plane = plane, .act = g->act};
+  const int fused = g->act.op == FV_UNARY_IDENTITY || g->act.op == FV_UNARY_RELU ||
+                    g->act.op == FV_UNARY_LEAKY_RELU || g->act.op == FV_UNARY_CLIP;
+  tile_args t = {.offs = ring.offs, .ksteps = L->ksteps, .plane = plane, .act = g->act, .fused = fused};
   for (int oy = oy0; oy < oy1; oy++) {
     fv_conv_ring_row(&ring, L, g, x, oy, 0, repack);
     /* block-major: a block's weights (k-steps x 8 floats, 12 KiB at 43 -> 43)
