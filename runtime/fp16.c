@@ -57,12 +57,28 @@ size_t fv_round_f16_ref(float *x, size_t n) {
 }
 
 void fv_f16_to_f32_ref(const uint16_t *x, size_t n, float *y) {
-  for (size_t i = 0; i < n; i++) y[i] = fv_f16_widen(x[i]);
+  size_t i = 0;
+#if defined(__F16C__) && defined(__AVX__)
+  for (; i + 8 <= n; i += 8) _mm256_storeu_ps(y + i, _mm256_cvtph_ps(_mm_loadu_si128((const __m128i *)(const void *)(x + i))));
+#endif
+  for (; i < n; i++) y[i] = fv_f16_widen(x[i]);
 }
 
 size_t fv_f32_to_f16_ref(const float *x, size_t n, uint16_t *y) {
-  size_t saturated = 0;
-  for (size_t i = 0; i < n; i++) {
+  size_t saturated = 0, i = 0;
+#if defined(__F16C__) && defined(__AVX__)
+  /* 8 at a time, exactly fv_f16_narrow: clamp (NaN compares false), then vcvtps2ph */
+  const __m256 m = _mm256_set1_ps(FV_F16_MAX), mn = _mm256_set1_ps(-FV_F16_MAX), big = _mm256_set1_ps(65520.0f);
+  for (; i + 8 <= n; i += 8) {
+    __m256 v = _mm256_loadu_ps(x + i);
+    const __m256 a = _mm256_andnot_ps(_mm256_set1_ps(-0.0f), v);
+    saturated += (size_t)__builtin_popcount((unsigned)_mm256_movemask_ps(_mm256_cmp_ps(a, big, _CMP_GE_OQ)));
+    v = _mm256_blendv_ps(v, m, _mm256_cmp_ps(v, m, _CMP_GT_OQ));
+    v = _mm256_blendv_ps(v, mn, _mm256_cmp_ps(v, mn, _CMP_LT_OQ));
+    _mm_storeu_si128((__m128i *)(void *)(y + i), _mm256_cvtps_ph(v, _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC));
+  }
+#endif
+  for (; i < n; i++) {
     const float a = fabsf(x[i]);
     saturated += a >= 65520.0f;  /* rounds past 65504 (Inf included), as fv_round_f16_ref counts */
     y[i] = fv_f16_narrow(x[i]);

@@ -38,6 +38,8 @@ void fv_resize_nearest_ref(const fv_resize_params *p, size_t elem, const void *x
         char *yr = (char *)y + (((size_t)c * p->out_h + oy) * p->out_w + x0) * elem;
         if (elem == 1)
           for (int ox = x0; ox < x1; ox++) yr[ox - x0] = row[src[ox - x0]];
+        else if (elem == 2)  /* binary16 */
+          for (int ox = x0; ox < x1; ox++) memcpy(yr + (size_t)(ox - x0) * 2, row + (size_t)src[ox - x0] * 2, 2);
         else if (elem == 4)
           for (int ox = x0; ox < x1; ox++) memcpy(yr + (size_t)(ox - x0) * 4, row + (size_t)src[ox - x0] * 4, 4);
         else

@@ -273,6 +273,24 @@ static void test_array_conversions(void **state) {
   assert_int_equal(fv_f32_to_f16_ref(x, N, h), fv_round_f16_ref(r, N));
   fv_f16_to_f32_ref(h, N, back);
   for (int i = 0; i < N; i++) assert_true(isnan(r[i]) ? isnan(back[i]) : bits(back[i]) == bits(r[i]));
+  /* long runs (the 8-wide F16C path) against the one-value forms, every tail length */
+  enum { M = 4099 };
+  static float xs[M], ys[M];
+  static uint16_t hs[M];
+  size_t want_sat = 0;
+  for (int i = 0; i < M; i++) {
+    xs[i] = from_bits((uint32_t)i * 1048573u + 0x38000000u);  /* magnitudes around and past the binary16 range */
+    want_sat += !isnan(xs[i]) && fabsf(xs[i]) >= 65520.0f;
+  }
+  for (int len = M - 9; len <= M; len++) {
+    size_t want = 0;
+    for (int i = 0; i < len; i++) want += !isnan(xs[i]) && fabsf(xs[i]) >= 65520.0f;
+    assert_int_equal(fv_f32_to_f16_ref(xs, (size_t)len, hs), want);
+    for (int i = 0; i < len; i++) assert_int_equal(hs[i], fv_f16_narrow(xs[i]));
+    fv_f16_to_f32_ref(hs, (size_t)len, ys);
+    for (int i = 0; i < len; i++) assert_true(bits(ys[i]) == bits(fv_f32_from_f16(hs[i])));
+  }
+  assert_true(want_sat > 0);
 }
 
 int main(void) {
