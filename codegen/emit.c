@@ -51,7 +51,7 @@ static const struct { unsigned family; const char *file; } family_files[] = {
     {K_CONV_S8_FAST, "runtime/kernels/conv2d_s8_neon.c"}, {K_CONV_S8_FAST, "runtime/kernels/conv2d_s8_neondot.c"},
     {K_CONV_S8_FAST, "runtime/kernels/conv2d_f32_ref.c"}, {K_CONV_S8_FAST, "runtime/kernels/conv2d_f32_avx512.c"},
     {K_CONV_S8_FAST, "runtime/kernels/conv2d_f32_neon.c"}, {K_CONV_S8_FAST, "runtime/kernels/conv2d_f16_neonfp16.c"},
-    {K_CONV_S8_FAST, "runtime/kernels/conv2d_f16_avx512.c"},
+    {K_CONV_S8_FAST, "runtime/kernels/conv2d_f16_avx512.c"}, {K_CONV_S8_FAST, "runtime/kernels/conv2d_f16_avx2.c"},
     {K_CONV_S8_FAST, "runtime/kernels/unary_f32_ref.c"}, {K_CONV_S8_FAST, "runtime/fp16.c"},
     {K_CONV_F32_FAST, "runtime/kernels/conv2d_s8.h"}, {K_CONV_F32_FAST, "runtime/kernels/conv2d_s8_pack.c"},
     {K_CONV_F32_FAST, "runtime/kernels/conv2d_s8_ref.c"}, {K_CONV_F32_FAST, "runtime/kernels/conv_geometry.h"},
@@ -59,7 +59,7 @@ static const struct { unsigned family; const char *file; } family_files[] = {
     {K_CONV_F32_FAST, "runtime/kernels/conv2d_s8_neon.c"}, {K_CONV_F32_FAST, "runtime/kernels/conv2d_s8_neondot.c"},
     {K_CONV_F32_FAST, "runtime/kernels/conv2d_f32_ref.c"}, {K_CONV_F32_FAST, "runtime/kernels/conv2d_f32_avx512.c"},
     {K_CONV_F32_FAST, "runtime/kernels/conv2d_f32_neon.c"}, {K_CONV_F32_FAST, "runtime/kernels/conv2d_f16_neonfp16.c"},
-    {K_CONV_F32_FAST, "runtime/kernels/conv2d_f16_avx512.c"},
+    {K_CONV_F32_FAST, "runtime/kernels/conv2d_f16_avx512.c"}, {K_CONV_F32_FAST, "runtime/kernels/conv2d_f16_avx2.c"},
     {K_CONV_F32_FAST, "runtime/kernels/unary_f32_ref.c"}, {K_CONV_F32_FAST, "runtime/fp16.c"},
     {K_CONV_F16_FAST, "runtime/kernels/conv2d_s8.h"}, {K_CONV_F16_FAST, "runtime/kernels/conv2d_s8_pack.c"},
     {K_CONV_F16_FAST, "runtime/kernels/conv2d_s8_ref.c"}, {K_CONV_F16_FAST, "runtime/kernels/conv_geometry.h"},
@@ -67,7 +67,7 @@ static const struct { unsigned family; const char *file; } family_files[] = {
     {K_CONV_F16_FAST, "runtime/kernels/conv2d_s8_neon.c"}, {K_CONV_F16_FAST, "runtime/kernels/conv2d_s8_neondot.c"},
     {K_CONV_F16_FAST, "runtime/kernels/conv2d_f32_ref.c"}, {K_CONV_F16_FAST, "runtime/kernels/conv2d_f32_avx512.c"},
     {K_CONV_F16_FAST, "runtime/kernels/conv2d_f32_neon.c"}, {K_CONV_F16_FAST, "runtime/kernels/conv2d_f16_neonfp16.c"},
-    {K_CONV_F16_FAST, "runtime/kernels/conv2d_f16_avx512.c"},
+    {K_CONV_F16_FAST, "runtime/kernels/conv2d_f16_avx512.c"}, {K_CONV_F16_FAST, "runtime/kernels/conv2d_f16_avx2.c"},
     {K_CONV_F16_FAST, "runtime/kernels/unary_f32_ref.c"}, {K_CONV_F16_FAST, "runtime/fp16.c"},
 };
 

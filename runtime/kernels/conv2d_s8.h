@@ -18,7 +18,7 @@
  *
  * Variants (isa): the int8 kernels exist for REF, AVX2, AVX512VNNI, NEON and
  * NEONDOT; the f32 kernels for REF, AVX512F and NEON; the f16 kernels for REF,
- * AVX512F (vcvtph2ps/vcvtps2ph) and NEONFP16.  REF is portable scalar C and is always available; the others
+ * AVX512F and AVX2 (F16C vcvtph2ps/vcvtps2ph) and NEONFP16.  REF is portable scalar C and is always available; the others
  * are compiled in when the translation unit's target flags allow (see the
  * guards in each conv2d_*_<isa>.c) and, on x86, the CPU supports them. */
 #ifndef FV_RUNTIME_CONV2D_S8_H
@@ -31,7 +31,7 @@
 
 typedef enum fv_conv_isa {
   FV_ISA_REF = 0,     /* portable scalar C */
-  FV_ISA_AVX2,        /* int8: vpmaddwd on int16 pairs */
+  FV_ISA_AVX2,        /* int8: vpmaddwd on int16 pairs; f16: F16C + 8-pixel ymm FMA */
   FV_ISA_AVX512VNNI,  /* int8: vpdpbusd (AVX-512 F/BW/VL + VNNI) */
   FV_ISA_NEON,        /* int8: vmlal_lane_s16 (A53, ARMv7); f32: FMLA by element */
   FV_ISA_NEONDOT,     /* int8: SDOT by element (A55/A76/A78) */
@@ -223,5 +223,6 @@ typedef void (*fv_conv2d_f16_run_fn)(const fv_conv_layout *L, const fv_conv2d_pa
                                      const uint16_t *x, uint16_t *y, int oy_begin, int oy_end, void *scratch);
 fv_conv2d_f16_run_fn fv_conv2d_f16_neonfp16_kernel(void);
 fv_conv2d_f16_run_fn fv_conv2d_f16_avx512_kernel(void);
+fv_conv2d_f16_run_fn fv_conv2d_f16_avx2_kernel(void);
 
 #endif

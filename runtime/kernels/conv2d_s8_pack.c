@@ -45,6 +45,7 @@ int fv_conv_layout_init(fv_conv_layout *L, fv_conv_isa isa, fv_conv_dtype dt, co
     case FV_ISA_REF: kg = 1, elem = 4, welem = 2, nr = 1, pad_oc = 0; break;
     case FV_ISA_NEONFP16: kg = 1, elem = 4, welem = 4, nr = 8, pad_oc = 1; break;  /* weights widened */
     case FV_ISA_AVX512F: kg = 1, elem = 4, welem = 4, nr = 8, pad_oc = 0; break;   /* as f32 avx512f */
+    case FV_ISA_AVX2: kg = 1, elem = 4, welem = 4, nr = 4, pad_oc = 0; break;      /* weights widened */
     default: return -1;
     }
     break;
@@ -487,6 +488,7 @@ int fv_conv2d_f32_run(fv_conv_isa isa, const fv_conv2d_params *g, const void *pa
 static fv_conv2d_f16_run_fn f16_kernel(fv_conv_isa isa) {
   switch (isa) {
   case FV_ISA_AVX512F: return cpu_has(isa) ? fv_conv2d_f16_avx512_kernel() : NULL;
+  case FV_ISA_AVX2: return cpu_has(isa) ? fv_conv2d_f16_avx2_kernel() : NULL;
   case FV_ISA_NEONFP16: return fv_conv2d_f16_neonfp16_kernel();
   default: return NULL;
   }
@@ -497,7 +499,10 @@ static int f16_cpu_isa(fv_conv_isa isa) { return isa == FV_ISA_REF || f16_kernel
 int fv_conv2d_f16_isa_available(fv_conv_isa isa) { return f16_cpu_isa(isa); }
 
 fv_conv_isa fv_conv2d_f16_best_isa(void) {
-  return f16_cpu_isa(FV_ISA_AVX512F) ? FV_ISA_AVX512F : f16_cpu_isa(FV_ISA_NEONFP16) ? FV_ISA_NEONFP16 : FV_ISA_REF;
+  static const fv_conv_isa order[] = {FV_ISA_AVX512F, FV_ISA_AVX2, FV_ISA_NEONFP16};
+  for (size_t i = 0; i < sizeof order / sizeof order[0]; i++)
+    if (f16_cpu_isa(order[i])) return order[i];
+  return FV_ISA_REF;
 }
 
 size_t fv_conv2d_f16_packed_size(fv_conv_isa isa, const fv_conv2d_params *g) {
