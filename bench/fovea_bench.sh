@@ -1,7 +1,8 @@
 #!/bin/sh
 # Fovea's generated code in make bench (the slot bench/run.sh calls; contract in
 # docs/bench.md): each zoo model compiled for this host at BENCH_SIZE in int8
-# (calibrated on the fixture sequences seq_09001 + seq_09002), fp32 and fp16,
+# (calibrated on the fixture sequences seq_09001 + seq_09002), fp32 and fp16 (binary16
+# storage, the f16 convolution kernels),
 # built for 1 and 2 threads, timed on the benchmark frame, and compared with
 # ORT's fp32 output of that frame.
 set -u
@@ -32,16 +33,15 @@ PYEOF
   # model starts from zero state, so int8 is compared with Fovea's own fp32 output
   recurrent=0; grep -q '"state_in' "$B/$model.inputs.json" && recurrent=1
   for prec in fp32 int8 fp16; do
-    if [ $prec = fp16 ]; then
-      echo "X,fovea,$model,fovea,fp16,-,no fp16 convolution kernel for x86: the generated fp16 code runs the scalar reference"
-      continue
-    fi
     d=$W/${model}_${prec}_$SIZE
     if [ ! -x $d/model_run_mt ]; then
       q=""; [ $prec = int8 ] && q="--qparams $W/$model.fvq"
       $FOVEA compile $onnx --precision $prec $q --board host --size $SIZE -o $d >&2 &&
         make -s -C $d model_run model_run_mt THREADS=2 >&2 || { echo "X,fovea,$model,fovea,$prec,-,compile failed"; continue; }
     fi
+    # which convolution variants the generated code calls (fp16: binary16 storage, docs/kernels.md)
+    log "$model $prec convolutions: $(grep -o 'run_conv_[a-z0-9]*(ctx, FV_ISA_[A-Z0-9]*\|fv_conv2d_[a-z0-9]*_ref(' $d/model.c |
+      sed 's/(ctx, / /; s/($//' | sort | uniq -c | awk '{printf "%s%d x %s %s", n++ ? ", " : "", $1, $2, $3}')"
     for t in $(echo "${BENCH_THREADS:-1,2}" | tr , ' '); do
       bin=$d/model_run; [ "$t" -gt 1 ] && bin=$d/model_run_mt
       [ "$t" -gt 2 ] && { echo "X,fovea,$model,fovea,$prec,$t,built for 1 and 2 threads"; continue; }
