@@ -1,0 +1,71 @@
+/* Optimized kernels for the layers around the convolutions (docs/kernels.md,
+ * "Elementwise and data-movement kernels"): one file per operation and ISA,
+ * XNNPACK style, named fv_<op>_<isa>.
+ *
+ *   scalar  portable C (every target)       <op>_scalar.c
+ *   avx2    __AVX2__                        <op>_avx2.c
+ *   avx512  __AVX512F__ && __AVX512BW__ (+ __AVX512VBMI__ for the table lookups)
+ *                                           <op>_avx512.c
+ *   neon    __ARM_NEON (int8 kernels also on ARMv7; float kernels on AArch64
+ *           only: ARMv7 NEON flushes subnormals, so there the float ones are
+ *           the scalar code)                <op>_neon.c
+ *
+ * Every function exists on every target: where its file's guard fails it
+ * calls the scalar variant, so a generated program needs <op>_scalar.c and the
+ * one <op>_<isa>.c of its board.  Vector loops leave their tails to the scalar
+ * code too.
+ *
+ * Results: int8 bit for bit the reference kernels' (fv_requantize_s8_ref,
+ * fv_lut_s8_ref, fv_add_s8_ref, fv_pool2d_s8_ref max, fv_resize_nearest_ref,
+ * fv_quantize_s8_ref, fv_dequantize_s8_ref); float bit for bit
+ * fv_binary_f32_ref and fv_unary_f32_ref (the same IEEE operations per element,
+ * no contraction, NaN and signed zeros as the reference treats them).
+ * Work is split by the caller: element ranges for the elementwise kernels,
+ * ranges of output rows r = channel * out_h + oy for pooling and resize. */
+#ifndef FV_UKERNELS_H
+#define FV_UKERNELS_H
+
+#include <stddef.h>
+#include <stdint.h>
+
+#include "fovea/kernels.h"
+
+#define FV_UKERNEL_DECL(isa)                                                                                      \
+  /* y = clamp(out_zp + requant(x - in_zp, rq), -128, 127): Concat's change of scale */                         \
+  void fv_requantize_s8_##isa(const int8_t *x, size_t n, int32_t in_zp, fv_requant rq, int32_t out_zp, int8_t *y); \
+  /* y = table[x + 128] (int8 unary operators) */                                                                \
+  void fv_lut_s8_##isa(const int8_t table[256], const int8_t *x, int8_t *y, size_t n);                           \
+  /* fv_add_s8_ref on n elements; a_step/b_step 1 (a tensor) or 0 (one value, broadcast) */                    \
+  void fv_add_s8_##isa(const fv_add_s8_params *p, const int8_t *a, int a_step, const int8_t *b, int b_step,       \
+                       int8_t *y, size_t n);                                                                     \
+  /* fv_quantize_s8_ref / fv_dequantize_s8_ref; scale finite and > 0 */                                          \
+  void fv_quantize_s8_##isa(const float *x, size_t n, float scale, int32_t zp, int8_t *y);                      \
+  void fv_dequantize_s8_##isa(const int8_t *x, size_t n, float scale, int32_t zp, float *y);                    \
+  /* max pooling, 2x2 window, stride 2, no padding, out = floor(in / 2): rows [r0, r1) of c * out_h */          \
+  void fv_maxpool2x2_s8_##isa(const int8_t *x, int in_h, int in_w, int8_t *y, int out_h, int out_w, int r0,     \
+                              int r1);                                                                           \
+  /* nearest resize by exactly 2 (y[oy][ox] = x[oy/2][ox/2]): output rows [r0, r1) of c * 2 in_h */             \
+  void fv_resize2x_s8_##isa(const int8_t *x, int in_h, int in_w, int8_t *y, int r0, int r1);                    \
+  /* fv_binary_f32_ref for ADD, SUB, MUL, DIV, MAX, MIN on n elements (steps as fv_add_s8) */                  \
+  void fv_binary_f32_##isa(fv_binary_op op, const float *a, int a_step, const float *b, int b_step, float *y,    \
+                           size_t n);                                                                            \
+  /* fv_unary_f32_ref: IDENTITY, RELU, LEAKY_RELU, CLIP, ABS, NEG vectorized; the rest per element */           \
+  void fv_unary_f32_##isa(fv_activation act, const float *x, float *y, size_t n);
+
+FV_UKERNEL_DECL(scalar)
+FV_UKERNEL_DECL(avx2)
+FV_UKERNEL_DECL(avx512)
+FV_UKERNEL_DECL(neon)
+
+/* Whether the binary kernels take op (POW stays with the reference). */
+static inline int fv_binary_f32_fast_op(fv_binary_op op) { return op != FV_BINARY_POW; }
+
+/* The 32-bit form of the int8 requantizations, used by the vector kernels
+ * (the scalar code is the reference's int64 arithmetic and takes any n).
+ * With k = kh * 2^16 + kl (kh = k >> 16, kl in [0, 2^16)) and |d| <= 255:
+ *   (d*k + 2^(n-1)) >> n  =  (d*kh + ((d*kl) >> 16) + 2^(n-17)) >> (n - 16)   for 17 <= n <= 40,
+ * and for two terms (Add) the same with H = da*kah + db*kbh, L = da*kal + db*kbl;
+ * |H| < 2^24, |L| < 2^25, so every intermediate fits in int32. */
+static inline int fv_rq32_ok(int32_t n) { return n >= 17 && n <= 40; }
+
+#endif

@@ -1,0 +1,353 @@
+/* The optimized elementwise and data-movement kernels (runtime/kernels/ukernels.h)
+ * against the reference kernels, every variant compiled in (scalar, avx2,
+ * avx512, neon; a variant whose ISA is missing runs the scalar code): int8
+ * bit for bit, float bit for bit (NaN payloads and signed zeros included).
+ * Random shapes with odd widths and vector tails, extreme values (the full
+ * int8 range against extreme zero points, multipliers near 2^31, NaN, Inf,
+ * halves, subnormals), work split in random bands.  Runs on the host and under
+ * qemu (a76, a53, armv7). */
+#include <math.h>
+#include <setjmp.h>
+#include <stdarg.h>
+#include <stddef.h>
+#include <stdint.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include <cmocka.h>
+
+#include "../../runtime/kernels/ukernels.h"
+
+static uint32_t rng_state = 0x9e3779b9u;
+static uint32_t rnd32(void) {
+  rng_state ^= rng_state << 13;
+  rng_state ^= rng_state >> 17;
+  rng_state ^= rng_state << 5;
+  return rng_state;
+}
+static int32_t rnd_range(int32_t lo, int32_t hi) { return lo + (int32_t)(rnd32() % (uint32_t)(hi - lo + 1)); }
+static int8_t rnd_s8(void) { return (int8_t)(int32_t)(rnd32() % 256u - 128u); }
+static void *xmalloc(size_t n) {
+  void *p = malloc(n ? n : 1);
+  assert_non_null(p);
+  return p;
+}
+
+#define NV 4
+static const char *const vname[NV] = {"scalar", "avx2", "avx512", "neon"};
+
+/* lengths: empty, below one vector, around every vector width, long with tails */
+static size_t rnd_len(int i) {
+  static const size_t fixed[] = {0, 1, 3, 7, 8, 15, 16, 17, 31, 32, 33, 63, 64, 65, 127, 128, 129, 255, 256, 257, 1000, 4099};
+  if (i < (int)(sizeof fixed / sizeof fixed[0])) return fixed[i];
+  return (size_t)rnd_range(1, 5000);
+}
+
+static void check_s8(const int8_t *got, const int8_t *want, size_t n, const char *what, int v) {
+  for (size_t i = 0; i < n; i++)
+    if (got[i] != want[i]) {
+      print_error("%s %s: element %zu of %zu: got %d, want %d\n", what, vname[v], i, n, got[i], want[i]);
+      fail();
+    }
+}
+
+static void check_f32(const float *got, const float *want, size_t n, const char *what, int v) {
+  for (size_t i = 0; i < n; i++) {
+    uint32_t a, b;
+    memcpy(&a, &got[i], 4);
+    memcpy(&b, &want[i], 4);
+    if (a != b) {
+      print_error("%s %s: element %zu of %zu: got %.9g (0x%08x), want %.9g (0x%08x)\n", what, vname[v], i, n, got[i], a,
+                  want[i], b);
+      fail();
+    }
+  }
+}
+
+static void fill_s8(int8_t *x, size_t n, int mode) {
+  for (size_t i = 0; i < n; i++) x[i] = mode == 1 ? (int8_t)(rnd32() & 1 ? 127 : -128) : mode == 2 ? (int8_t)(i - 128) : rnd_s8();
+}
+
+static fv_requant rnd_rq(int wide) {
+  fv_requant q = {(int32_t)(((uint32_t)1 << 30) + (rnd32() % ((uint32_t)1 << 30))), wide ? rnd_range(1, 62) : rnd_range(17, 40)};
+  if (rnd32() % 8 == 0) q.m = (int32_t)(((uint32_t)1 << 31) - 1);
+  if (rnd32() % 8 == 0) q.m = 1 << 30;
+  return q;
+}
+
+/* --- requantize and lookup -------------------------------------------------- */
+
+typedef void (*requant_fn)(const int8_t *, size_t, int32_t, fv_requant, int32_t, int8_t *);
+static const requant_fn requant_fns[NV] = {fv_requantize_s8_scalar, fv_requantize_s8_avx2, fv_requantize_s8_avx512,
+                                           fv_requantize_s8_neon};
+typedef void (*lut_fn)(const int8_t *, const int8_t *, int8_t *, size_t);
+static const lut_fn lut_fns[NV] = {fv_lut_s8_scalar, fv_lut_s8_avx2, fv_lut_s8_avx512, fv_lut_s8_neon};
+
+static void test_requantize(void **state) {
+  (void)state;
+  for (int it = 0; it < 300; it++) {
+    const size_t n = it < 40 ? (it % 2 ? 256 : rnd_len(it / 2)) : rnd_len(it);
+    int8_t *x = xmalloc(n + 1), *want = xmalloc(n + 1), *got = xmalloc(n + 1);
+    fill_s8(x, n, n == 256 ? 2 : it % 5 == 0);
+    const int32_t in_zp = it % 7 == 0 ? (it % 2 ? 127 : -128) : rnd_s8(), out_zp = it % 11 == 0 ? -128 : rnd_s8();
+    const fv_requant rq = rnd_rq(it % 3 == 0);
+    fv_requantize_s8_ref(x, n, in_zp, rq, out_zp, want);
+    for (int v = 0; v < NV; v++) {
+      memset(got, 0x5a, n + 1);
+      requant_fns[v](x, n, in_zp, rq, out_zp, got);
+      check_s8(got, want, n, "requantize", v);
+      assert_int_equal(got[n], 0x5a);  /* nothing written past the end */
+    }
+    free(x), free(want), free(got);
+  }
+}
+
+static void test_lut(void **state) {
+  (void)state;
+  for (int it = 0; it < 200; it++) {
+    const size_t n = it == 0 ? 256 : rnd_len(it);
+    int8_t table[256], *x = xmalloc(n + 1), *want = xmalloc(n + 1), *got = xmalloc(n + 1);
+    for (int i = 0; i < 256; i++) table[i] = rnd_s8();
+    fill_s8(x, n, it == 0 ? 2 : 0);
+    fv_lut_s8_ref(table, x, want, n);
+    for (int v = 0; v < NV; v++) {
+      memset(got, 0x5a, n + 1);
+      lut_fns[v](table, x, got, n);
+      check_s8(got, want, n, "lut", v);
+      assert_int_equal(got[n], 0x5a);
+    }
+    free(x), free(want), free(got);
+  }
+}
+
+/* --- add ---------------------------------------------------------------------- */
+
+typedef void (*add_fn)(const fv_add_s8_params *, const int8_t *, int, const int8_t *, int, int8_t *, size_t);
+static const add_fn add_fns[NV] = {fv_add_s8_scalar, fv_add_s8_avx2, fv_add_s8_avx512, fv_add_s8_neon};
+
+static int32_t rnd_k(int extreme) {
+  if (extreme) return rnd32() & 1 ? INT32_MAX : INT32_MIN;
+  int32_t m = (int32_t)(((uint32_t)1 << 29) + rnd32() % (((uint32_t)1 << 31) - ((uint32_t)1 << 29)));
+  return rnd32() & 1 ? m : -m;
+}
+
+static void test_add(void **state) {
+  (void)state;
+  for (int it = 0; it < 400; it++) {
+    const size_t n = rnd_len(it % 200);
+    const int a_step = it % 4 != 1, b_step = it % 4 != 2;
+    const int extreme = it % 9 == 0;
+    fv_add_s8_params p = {extreme ? 127 : rnd_s8(), extreme ? -128 : rnd_s8(), rnd_s8(), rnd_k(extreme), rnd_k(extreme),
+                          it % 10 == 3 ? rnd_range(1, 62) : rnd_range(17, 40), -128, 127};
+    if (it % 5 == 4) p.out_min = rnd_range(-128, 0), p.out_max = rnd_range(p.out_min, 127);
+    /* the reference's int32 cast of the shifted sum is exact only while the sum fits */
+    if (p.n < 24) {
+      p.ka /= 1 << (24 - p.n);
+      p.kb /= 1 << (24 - p.n);
+    }
+    int8_t *a = xmalloc(n + 1), *b = xmalloc(n + 1), *want = xmalloc(n + 1), *got = xmalloc(n + 1);
+    fill_s8(a, n, extreme), fill_s8(b, n, extreme);
+    const int64_t yd[4] = {1, 1, 1, (int64_t)n}, one[4] = {1, 1, 1, 1};
+    if (n == 0) {
+      free(a), free(b), free(want), free(got);
+      continue;
+    }
+    fv_add_s8_ref(&p, a, a_step ? yd : one, b, b_step ? yd : one, want, yd);
+    for (int v = 0; v < NV; v++) {
+      memset(got, 0x5a, n + 1);
+      add_fns[v](&p, a, a_step, b, b_step, got, n);
+      check_s8(got, want, n, "add", v);
+      assert_int_equal(got[n], 0x5a);
+    }
+    free(a), free(b), free(want), free(got);
+  }
+}
+
+/* --- quantize / dequantize ------------------------------------------------------ */
+
+typedef void (*quant_fn)(const float *, size_t, float, int32_t, int8_t *);
+static const quant_fn quant_fns[NV] = {fv_quantize_s8_scalar, fv_quantize_s8_avx2, fv_quantize_s8_avx512, fv_quantize_s8_neon};
+typedef void (*dequant_fn)(const int8_t *, size_t, float, int32_t, float *);
+static const dequant_fn dequant_fns[NV] = {fv_dequantize_s8_scalar, fv_dequantize_s8_avx2, fv_dequantize_s8_avx512,
+                                           fv_dequantize_s8_neon};
+
+static float rnd_float(float scale) {
+  switch (rnd32() % 12) {
+  case 0: return NAN;
+  case 1: return rnd32() & 1 ? INFINITY : -INFINITY;
+  case 2: return (float)rnd_range(-300, 300) * scale + (rnd32() & 1 ? 0.5f : -0.5f) * scale;  /* near halves */
+  case 3: return (rnd32() & 1 ? 1.0f : -1.0f) * 1e30f;
+  case 4: return rnd32() & 1 ? 0.0f : -0.0f;
+  case 5: return (float)(rnd32() % 1000) * 1e-42f;  /* subnormal */
+  case 6: { uint32_t u = rnd32(); float f; memcpy(&f, &u, 4); return f; }  /* any bits */
+  default: return ((float)rnd32() / 4294967296.0f - 0.5f) * 400.0f * scale;
+  }
+}
+
+static void test_quantize(void **state) {
+  (void)state;
+  static const float scales[] = {1.0f / 256, 0.0934273824f, 0.00392156886f, 1e-6f, 3.5f, 1e-30f};
+  for (int it = 0; it < 300; it++) {
+    const size_t n = rnd_len(it % 150);
+    const float scale = it % 4 ? scales[it % 6] : (float)rnd_range(1, 1 << 20) * 1e-5f;
+    const int32_t zp = it % 7 == 0 ? (it % 2 ? 127 : -128) : rnd_s8();
+    float *x = xmalloc(4 * n + 4), *d_want = xmalloc(4 * n + 4), *d_got = xmalloc(4 * n + 4);
+    int8_t *want = xmalloc(n + 1), *got = xmalloc(n + 1), *q = xmalloc(n + 1);
+    for (size_t i = 0; i < n; i++) x[i] = rnd_float(scale);
+    fv_quantize_s8_ref(x, n, scale, zp, want);
+    fill_s8(q, n, it % 5 == 0);
+    fv_dequantize_s8_ref(q, n, scale, zp, d_want);
+    for (int v = 0; v < NV; v++) {
+      memset(got, 0x5a, n + 1);
+      quant_fns[v](x, n, scale, zp, got);
+      check_s8(got, want, n, "quantize", v);
+      assert_int_equal(got[n], 0x5a);
+      memset(d_got, 0x5a, 4 * n + 4);
+      dequant_fns[v](q, n, scale, zp, d_got);
+      check_f32(d_got, d_want, n, "dequantize", v);
+      assert_int_equal(((unsigned char *)d_got)[4 * n], 0x5a);
+    }
+    free(x), free(d_want), free(d_got), free(want), free(got), free(q);
+  }
+}
+
+/* --- max pooling and resize ---------------------------------------------------- */
+
+typedef void (*pool_fn)(const int8_t *, int, int, int8_t *, int, int, int, int);
+static const pool_fn pool_fns[NV] = {fv_maxpool2x2_s8_scalar, fv_maxpool2x2_s8_avx2, fv_maxpool2x2_s8_avx512,
+                                     fv_maxpool2x2_s8_neon};
+typedef void (*resize_fn)(const int8_t *, int, int, int8_t *, int, int);
+static const resize_fn resize_fns[NV] = {fv_resize2x_s8_scalar, fv_resize2x_s8_avx2, fv_resize2x_s8_avx512,
+                                         fv_resize2x_s8_neon};
+
+/* runs fn over [0, rows) in 1-3 random bands */
+static void bands(int rows, int *cut) {
+  cut[0] = 0, cut[3] = rows;
+  cut[1] = rows ? rnd_range(0, rows) : 0;
+  cut[2] = rows ? rnd_range(cut[1], rows) : 0;
+}
+
+static void test_maxpool(void **state) {
+  (void)state;
+  for (int it = 0; it < 200; it++) {
+    const int c = rnd_range(1, 5), in_h = rnd_range(2, 13), in_w = it < 20 ? 2 * it + (it & 1) + 2 : rnd_range(2, 300);
+    const int out_h = in_h / 2, out_w = in_w / 2;
+    const fv_pool2d_params p = {FV_POOL_MAX, c, in_h, in_w, out_h, out_w, 2, 2, 2, 2, 0, 0, 0};
+    const size_t nx = (size_t)c * in_h * in_w, ny = (size_t)c * out_h * out_w;
+    int8_t *x = xmalloc(nx), *want = xmalloc(ny + 1), *got = xmalloc(ny + 1);
+    fill_s8(x, nx, it % 6 == 0);
+    fv_pool2d_s8_ref(&p, rnd_s8(), NULL, 0, x, want);
+    for (int v = 0; v < NV; v++) {
+      memset(got, 0x5a, ny + 1);
+      int cut[4];
+      bands(c * out_h, cut);
+      for (int k = 0; k < 3; k++) pool_fns[v](x, in_h, in_w, got, out_h, out_w, cut[k], cut[k + 1]);
+      check_s8(got, want, ny, "maxpool2x2", v);
+      assert_int_equal(got[ny], 0x5a);
+    }
+    free(x), free(want), free(got);
+  }
+}
+
+static void test_resize2x(void **state) {
+  (void)state;
+  /* both index conventions the zoo uses for 2x give source i / 2 */
+  const fv_resize_coord coords[2] = {FV_COORD_ASYMMETRIC, FV_COORD_HALF_PIXEL};
+  const fv_resize_nearest modes[2] = {FV_NEAREST_FLOOR, FV_NEAREST_ROUND_PREFER_FLOOR};
+  for (int it = 0; it < 200; it++) {
+    const int c = rnd_range(1, 4), in_h = rnd_range(1, 9), in_w = it < 40 ? it + 1 : rnd_range(1, 200);
+    const fv_resize_params p = {FV_RESIZE_NEAREST, coords[it & 1], modes[it & 1], c, in_h, in_w, 2 * in_h, 2 * in_w, 2.0f, 2.0f};
+    for (int i = 0; i < 2 * in_w; i++) assert_int_equal(fv_resize_nearest_source(&p, i, in_w, 2 * in_w, 2.0f), i / 2);
+    const size_t nx = (size_t)c * in_h * in_w, ny = 4 * nx;
+    int8_t *x = xmalloc(nx), *want = xmalloc(ny + 1), *got = xmalloc(ny + 1);
+    fill_s8(x, nx, 0);
+    fv_resize_nearest_ref(&p, 1, x, want);
+    for (int v = 0; v < NV; v++) {
+      memset(got, 0x5a, ny + 1);
+      int cut[4];
+      bands(c * 2 * in_h, cut);
+      for (int k = 0; k < 3; k++) resize_fns[v](x, in_h, in_w, got, cut[k], cut[k + 1]);
+      check_s8(got, want, ny, "resize2x", v);
+      assert_int_equal(got[ny], 0x5a);
+    }
+    free(x), free(want), free(got);
+  }
+}
+
+/* --- float elementwise -------------------------------------------------------- */
+
+typedef void (*binary_fn)(fv_binary_op, const float *, int, const float *, int, float *, size_t);
+static const binary_fn binary_fns[NV] = {fv_binary_f32_scalar, fv_binary_f32_avx2, fv_binary_f32_avx512, fv_binary_f32_neon};
+typedef void (*unary_fn)(fv_activation, const float *, float *, size_t);
+static const unary_fn unary_fns[NV] = {fv_unary_f32_scalar, fv_unary_f32_avx2, fv_unary_f32_avx512, fv_unary_f32_neon};
+
+static float rnd_special(void) {
+  switch (rnd32() % 10) {
+  case 0: return NAN;
+  case 1: return -NAN;
+  case 2: return rnd32() & 1 ? INFINITY : -INFINITY;
+  case 3: return rnd32() & 1 ? 0.0f : -0.0f;
+  case 4: return (float)(rnd32() % 1000) * (rnd32() & 1 ? 1e-42f : -1e-42f);
+  case 5: return (float)rnd_range(-3, 3);  /* equal operands */
+  default: return ((float)rnd32() / 4294967296.0f - 0.5f) * 100.0f;
+  }
+}
+
+static void test_binary_f32(void **state) {
+  (void)state;
+  static const fv_binary_op ops[] = {FV_BINARY_ADD, FV_BINARY_SUB, FV_BINARY_MUL, FV_BINARY_DIV,
+                                     FV_BINARY_MAX, FV_BINARY_MIN, FV_BINARY_POW};
+  for (int it = 0; it < 350; it++) {
+    const size_t n = rnd_len(it % 50) + 1;
+    const fv_binary_op op = ops[it % 7];
+    const int a_step = (it / 7) % 3 != 1, b_step = (it / 7) % 3 != 2;
+    float *a = xmalloc(4 * n), *b = xmalloc(4 * n), *want = xmalloc(4 * n + 4), *got = xmalloc(4 * n + 4);
+    for (size_t i = 0; i < n; i++) a[i] = rnd_special(), b[i] = rnd_special();
+    const int64_t yd[4] = {1, 1, 1, (int64_t)n}, one[4] = {1, 1, 1, 1};
+    fv_binary_f32_ref(op, a, a_step ? yd : one, b, b_step ? yd : one, want, yd);
+    for (int v = 0; v < NV; v++) {
+      memset(got, 0x5a, 4 * n + 4);
+      binary_fns[v](op, a, a_step, b, b_step, got, n);
+      /* two NaN operands: C leaves the payload open and GCC commutes + and * in the
+       * reference itself, so there any NaN is the reference's answer */
+      for (size_t i = 0; i < n; i++)
+        if (isnan(a[a_step ? i : 0]) && isnan(b[b_step ? i : 0]) && isnan(got[i]) && isnan(want[i])) got[i] = want[i];
+      check_f32(got, want, n, op == FV_BINARY_ADD ? "binary add" : op == FV_BINARY_SUB ? "binary sub" : op == FV_BINARY_MUL ? "binary mul" : op == FV_BINARY_DIV ? "binary div" : op == FV_BINARY_MAX ? "binary max" : op == FV_BINARY_MIN ? "binary min" : "binary pow", v);
+      assert_int_equal(((unsigned char *)got)[4 * n], 0x5a);
+    }
+    free(a), free(b), free(want), free(got);
+  }
+}
+
+static void test_unary_f32(void **state) {
+  (void)state;
+  const fv_activation acts[] = {{FV_UNARY_IDENTITY, 0, 0}, {FV_UNARY_RELU, 0, 0},        {FV_UNARY_LEAKY_RELU, 0.1f, 0},
+                                {FV_UNARY_CLIP, 0.05f, INFINITY}, {FV_UNARY_CLIP, -1.0f, 0.0f}, {FV_UNARY_CLIP, 0.0f, 6.0f},
+                                {FV_UNARY_ABS, 0, 0},      {FV_UNARY_NEG, 0, 0},         {FV_UNARY_LOG, 0, 0},
+                                {FV_UNARY_EXP, 0, 0},      {FV_UNARY_TANH, 0, 0},        {FV_UNARY_SIGMOID, 0, 0}};
+  const int nacts = (int)(sizeof acts / sizeof acts[0]);
+  for (int it = 0; it < 12 * 25; it++) {
+    const size_t n = rnd_len(it % 40);
+    const fv_activation act = acts[it % nacts];
+    float *x = xmalloc(4 * n + 4), *want = xmalloc(4 * n + 4), *got = xmalloc(4 * n + 4);
+    for (size_t i = 0; i < n; i++) x[i] = rnd_special();
+    fv_unary_f32_ref(act, x, want, n);
+    for (int v = 0; v < NV; v++) {
+      memset(got, 0x5a, 4 * n + 4);
+      unary_fns[v](act, x, got, n);
+      check_f32(got, want, n, "unary", v);
+      assert_int_equal(((unsigned char *)got)[4 * n], 0x5a);
+    }
+    free(x), free(want), free(got);
+  }
+}
+
+int main(void) {
+  const struct CMUnitTest tests[] = {
+      cmocka_unit_test(test_requantize), cmocka_unit_test(test_lut),          cmocka_unit_test(test_add),
+      cmocka_unit_test(test_quantize),   cmocka_unit_test(test_maxpool),      cmocka_unit_test(test_resize2x),
+      cmocka_unit_test(test_binary_f32), cmocka_unit_test(test_unary_f32),
+  };
+  return cmocka_run_group_tests(tests, NULL, NULL);
+}
