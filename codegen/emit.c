@@ -24,6 +24,7 @@ typedef struct emitter {
   unsigned used;               /* kernel families called (bits of enum family) */
   fv_conv_isa s8_isa;          /* the optimized int8 convolution the board runs */
   fv_conv_isa f32_isa;         /* and the fp32 one (FV_ISA_REF: the reference kernel) */
+  const char *uk_isa;          /* the optimized elementwise kernels' variant (ukernels.h) */
   size_t scratch;              /* bytes of kernel scratch after the planned arena */
 } emitter;
 
@@ -31,6 +32,15 @@ enum family {
   K_CONV_F32 = 1 << 0, K_CONV_S8 = 1 << 1, K_POOL_F32 = 1 << 2, K_POOL_S8 = 1 << 3, K_RESIZE = 1 << 4,
   K_SHUFFLE = 1 << 5, K_COPY = 1 << 6, K_BINARY_F32 = 1 << 7, K_UNARY_F32 = 1 << 8, K_ELTWISE_S8 = 1 << 9,
   K_QUANTIZE = 1 << 10, K_FP16 = 1 << 11, K_CONV_S8_FAST = 1 << 12, K_CONV_F32_FAST = 1 << 13,
+  /* the optimized kernels of runtime/kernels/ukernels.h: <op>_scalar.c and <op>_<isa>.c each */
+  K_UK_REQUANT = 1 << 14, K_UK_ADD = 1 << 15, K_UK_QUANT = 1 << 16, K_UK_POOL = 1 << 17, K_UK_RESIZE = 1 << 18,
+  K_UK_BINARY = 1 << 19, K_UK_SHUFFLE = 1 << 20,
+};
+#define K_UK_ANY (K_UK_REQUANT | K_UK_ADD | K_UK_QUANT | K_UK_POOL | K_UK_RESIZE | K_UK_BINARY | K_UK_SHUFFLE)
+
+static const struct { unsigned family; const char *op; } uk_files[] = {
+    {K_UK_REQUANT, "requantize_s8"}, {K_UK_ADD, "add_s8"},         {K_UK_QUANT, "quantize_s8"},
+    {K_UK_POOL, "maxpool2x2_s8"},    {K_UK_RESIZE, "resize2x_s8"}, {K_UK_BINARY, "binary_f32"},
 };
 
 static const struct { unsigned family; const char *file; } family_files[] = {
@@ -42,6 +52,8 @@ static const struct { unsigned family; const char *file; } family_files[] = {
     {K_BINARY_F32, "runtime/kernels/binary_f32_ref.c"}, {K_UNARY_F32, "runtime/kernels/unary_f32_ref.c"},
     {K_ELTWISE_S8, "runtime/kernels/eltwise_s8_ref.c"}, {K_QUANTIZE, "runtime/kernels/quantize_ref.c"},
     {K_FP16, "runtime/fp16.c"},
+    {K_UK_BINARY, "runtime/kernels/unary_f32_ref.c"},  /* the scalar unary code's other operators */
+    {K_UK_SHUFFLE, "runtime/kernels/shuffle_scalar.c"}, {K_UK_SHUFFLE, "runtime/kernels/shuffle_ref.c"},
     /* the dispatcher references every variant; each compiles to nothing off its ISA */
     {K_CONV_S8_FAST, "runtime/kernels/conv2d_s8.h"}, {K_CONV_S8_FAST, "runtime/kernels/conv2d_s8_pack.c"},
     {K_CONV_S8_FAST, "runtime/kernels/conv2d_s8_ref.c"}, {K_CONV_S8_FAST, "runtime/kernels/conv_geometry.h"},
@@ -322,6 +334,39 @@ static fv_conv_isa board_f32_isa(const fv_board *b) {
   return FV_ISA_NEON;
 }
 
+/* The elementwise kernels' variant for a board (ukernels.h): on x86 the widest
+ * this CPU runs (the host board builds with -march=native), NEON on Arm. */
+static const char *board_uk_isa(const fv_board *b) {
+  if (b && strcmp(b->arch, "x86_64")) return "neon";
+  if (__builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512bw") && __builtin_cpu_supports("avx512vl"))
+    return "avx512";
+  return __builtin_cpu_supports("avx2") ? "avx2" : "scalar";
+}
+
+/* Broadcast steps for the elementwise kernels: 1 for a tensor of the output's
+ * dims, 0 for a single value; -1 for any other broadcast (the reference kernel). */
+static int uk_step(const int64_t d[4], const int64_t y[4]) {
+  if (d[0] == y[0] && d[1] == y[1] && d[2] == y[2] && d[3] == y[3]) return 1;
+  return d[0] * d[1] * d[2] * d[3] == 1 ? 0 : -1;
+}
+
+/* 2: one H x W plane repeated over the output's channels (batch 1). */
+static int uk_plane_step(const int64_t d[4], const int64_t y[4]) {
+  int st = uk_step(d, y);
+  if (st < 0 && y[0] == 1 && d[0] == 1 && d[1] == 1 && d[2] == y[2] && d[3] == y[3]) st = 2;
+  return st;
+}
+
+/* Whether a nearest Resize is an exact 2x upsampling (every source index i / 2). */
+static int resize_is_2x(const fv_resize_params *p) {
+  if (p->mode != FV_RESIZE_NEAREST || p->out_h != 2 * p->in_h || p->out_w != 2 * p->in_w) return 0;
+  for (int i = 0; i < p->out_h; i++)
+    if (fv_resize_nearest_source(p, i, p->in_h, p->out_h, p->scale_h) != i / 2) return 0;
+  for (int i = 0; i < p->out_w; i++)
+    if (fv_resize_nearest_source(p, i, p->in_w, p->out_w, p->scale_w) != i / 2) return 0;
+  return 1;
+}
+
 static const char *binary_name(fv_op op) {
   switch (op) {
   case FV_OP_SUB: return "FV_BINARY_SUB";
@@ -398,7 +443,13 @@ static fv_status emit_node(emitter *e, int ni, fv_error *err) {
             n->op == FV_OP_MAXPOOL ? "FV_POOL_MAX" : "FV_POOL_AVG", (int)xd[1], (int)xd[2], (int)xd[3], (int)yd[2],
             (int)yd[3], n->attrs.kernel[0], n->attrs.kernel[1], n->attrs.stride[0], n->attrs.stride[1], n->attrs.pads[0],
             n->attrs.pads[1], n->attrs.count_include_pad);
-    if (s8) {
+    if (s8 && n->op == FV_OP_MAXPOOL && n->attrs.kernel[0] == 2 && n->attrs.kernel[1] == 2 && n->attrs.stride[0] == 2 &&
+        n->attrs.stride[1] == 2 && n->attrs.pads[0] == 0 && n->attrs.pads[1] == 0 && yd[2] == xd[2] / 2 &&
+        yd[3] == xd[3] / 2 && xd[0] == 1) {
+      fprintf(c, "    const uk_call u = {.kind = UK_POOL, .x = %s, .y = %s, .in_h = %d, .in_w = %d, .out_h = %d, .out_w = %d};\n"
+                 "    run_uk(ctx, &u, %d, 1);\n", x, y, (int)xd[2], (int)xd[3], (int)yd[2], (int)yd[3], (int)(yd[1] * yd[2]));
+      e->used |= K_UK_POOL;
+    } else if (s8) {
       char rq[32] = "NULL";
       if (n->s8->rq_by_count) snprintf(rq, sizeof rq, "n%d_rq_count", ni);
       fprintf(c, "    fv_pool2d_s8_ref(&p, %d, %s, %d, %s, %s);\n", g->tensors[n->inputs[0]].q.zero_point, rq,
@@ -410,7 +461,15 @@ static fv_status emit_node(emitter *e, int ni, fv_error *err) {
     }
     break;
   case FV_OP_RESIZE:
-  case FV_OP_UPSAMPLE:
+  case FV_OP_UPSAMPLE: {
+    const fv_resize_params rp = {n->attrs.resize_mode, n->attrs.coord, n->attrs.nearest, (int)xd[1], (int)xd[2], (int)xd[3],
+                                 (int)yd[2], (int)yd[3], n->attrs.scale_h, n->attrs.scale_w};
+    if (pad_or_elem == 1 && xd[0] == 1 && resize_is_2x(&rp)) {
+      fprintf(c, "    const uk_call u = {.kind = UK_RESIZE, .x = %s, .y = %s, .in_h = %d, .in_w = %d};\n    run_uk(ctx, &u, %d, 2);\n", x,
+              y, (int)xd[2], (int)xd[3], (int)(yd[1] * yd[2]));
+      e->used |= K_UK_RESIZE;
+      break;
+    }
     fprintf(c, "    static const fv_resize_params p = {%d, %d, %d, %d, %d, %d, %d, %d, ", (int)n->attrs.resize_mode,
             (int)n->attrs.coord, (int)n->attrs.nearest, (int)xd[1], (int)xd[2], (int)xd[3], (int)yd[2], (int)yd[3]);
     print_float(c, n->attrs.scale_h);
@@ -421,6 +480,7 @@ static fv_status emit_node(emitter *e, int ni, fv_error *err) {
     else fprintf(c, "    fv_resize_f32_ref(&p, %s, %s);\n", x, y);
     e->used |= K_RESIZE;
     break;
+  }
   case FV_OP_CONCAT: {
     int axis = n->attrs.axis + (4 - yt->rank);
     emit_dims(e, "yd", yd);
@@ -437,10 +497,10 @@ static fv_status emit_node(emitter *e, int ni, fv_error *err) {
           return fv_fail(err, FV_ERR_UNSUPPORTED, "%s: node \"%s\": int8 Concat with rescaling only along channels",
                          g->path, n->name);
         const fv_tensor *it = &g->tensors[n->inputs[k]];
-        fprintf(c, "    fv_requantize_s8_ref(%s, %lld, %d, (fv_requant){%d, %d}, %d, %s + %lld);\n", xk,
-                (long long)fv_tensor_count(it), it->q.zero_point, n->s8->in_rq[k].m, n->s8->in_rq[k].n, yt->q.zero_point, y,
-                (long long)(off * inner));
-        e->used |= K_ELTWISE_S8;
+        fprintf(c, "    {\n      const uk_call u = {.kind = UK_REQUANT, .x = %s, .y = %s + %lld, .zp0 = %d, .zp1 = %d, .rq = {%d, %d}};\n"
+                   "      run_uk(ctx, &u, %lld, UK_GRAIN);\n    }\n", xk, y, (long long)(off * inner), it->q.zero_point, yt->q.zero_point,
+                n->s8->in_rq[k].m, n->s8->in_rq[k].n, (long long)fv_tensor_count(it));
+        e->used |= K_UK_REQUANT;
       } else {
         snprintf(dn, sizeof dn, "d%d", k);
         emit_dims(e, dn, d);
@@ -454,11 +514,11 @@ static fv_status emit_node(emitter *e, int ni, fv_error *err) {
   }
   case FV_OP_SPACE_TO_DEPTH:
   case FV_OP_DEPTH_TO_SPACE:
-    fprintf(c, "    fv_%s_ref(%s, %d, %d, %d, %d, %lld, %s, %s);\n",
+    fprintf(c, "    fv_%s_scalar(%s, %d, %d, %d, %d, %lld, %s, %s);\n",
             n->op == FV_OP_SPACE_TO_DEPTH ? "space_to_depth" : "depth_to_space",
             n->attrs.order == FV_SHUFFLE_CRD ? "FV_SHUFFLE_CRD" : "FV_SHUFFLE_DCR", n->attrs.block, (int)xd[1], (int)xd[2],
             (int)xd[3], (long long)pad_or_elem, x, y);
-    e->used |= K_SHUFFLE;
+    e->used |= K_UK_SHUFFLE;
     break;
   case FV_OP_SLICE:
     emit_dims(e, "xd", xd);
@@ -488,14 +548,20 @@ static fv_status emit_node(emitter *e, int ni, fv_error *err) {
     const fv_tensor *xt = &g->tensors[n->inputs[0]];
     char fb[40];
     if (yt->storage == FV_STORE_S8) {
-      fprintf(c, "    fv_quantize_s8_ref(%s, %lld, %s, %d, %s);\n", x, (long long)count, float_lit(yt->q.scale, fb), yt->q.zero_point, y);
+      if (isfinite(yt->q.scale) && yt->q.scale > 0.0f)
+        fprintf(c, "    const uk_call u = {.kind = UK_QUANT, .x = %s, .y = %s, .scale = %s, .zp0 = %d};\n"
+                   "    run_uk(ctx, &u, %lld, UK_GRAIN);\n", x, y, float_lit(yt->q.scale, fb), yt->q.zero_point, (long long)count),
+            e->used |= K_UK_QUANT;
+      else fprintf(c, "    fv_quantize_s8_ref(%s, %lld, %s, %d, %s);\n", x, (long long)count, float_lit(yt->q.scale, fb), yt->q.zero_point, y),
+             e->used |= K_QUANTIZE;
     } else {
       if (xt->storage == FV_STORE_S8)
-        fprintf(c, "    fv_dequantize_s8_ref(%s, %lld, %s, %d, %s);\n", x, (long long)count, float_lit(xt->q.scale, fb), xt->q.zero_point, y);
+        fprintf(c, "    const uk_call u = {.kind = UK_DEQUANT, .x = %s, .y = %s, .scale = %s, .zp0 = %d};\n"
+                   "    run_uk(ctx, &u, %lld, UK_GRAIN);\n", x, y, float_lit(xt->q.scale, fb), xt->q.zero_point, (long long)count),
+            e->used |= K_UK_QUANT;
       else fprintf(c, "    memcpy(%s, %s, %lld);\n", y, x, (long long)(count * 4));
       if (yt->storage == FV_STORE_F16) fprintf(c, "    fv_round_f16_ref(%s, %lld);\n", y, (long long)count), e->used |= K_FP16;
     }
-    e->used |= K_QUANTIZE;
     break;
   }
   case FV_OP_ADD: case FV_OP_SUB: case FV_OP_MUL: case FV_OP_DIV: case FV_OP_MAX: case FV_OP_MIN:
@@ -514,17 +580,37 @@ static fv_status emit_node(emitter *e, int ni, fv_error *err) {
         const fv_add_s8_params *p = &n->s8->add;
         fprintf(c, "    static const fv_add_s8_params p = {%d, %d, %d, %d, %d, %d, %d, %d};\n", p->a_zp, p->b_zp, p->out_zp,
                 p->ka, p->kb, p->n, p->out_min, p->out_max);
-        fprintf(c, "    fv_add_s8_ref(&p, %s, ad, %s, bd, %s, yd);\n", a8, b8, y);
+        const int sa = uk_step(xd, yd), sb = uk_step(bd, yd);
+        if (sa >= 0 && sb >= 0) {
+          fprintf(c, "    const uk_call u = {.kind = UK_ADD, .p = &p, .x = %s, .sa = %d, .b = %s, .sb = %d, .y = %s};\n"
+                     "    run_uk(ctx, &u, %lld, UK_GRAIN);\n", a8, sa, b8, sb, y, (long long)count);
+          e->used |= K_UK_ADD;
+        } else fprintf(c, "    fv_add_s8_ref(&p, %s, ad, %s, bd, %s, yd);\n", a8, b8, y), e->used |= K_ELTWISE_S8;
       } else {
         const fv_mul_s8_params *p = &n->s8->mul;
         fprintf(c, "    static const fv_mul_s8_params p = {%d, %d, %d, {%d, %d}, %d, %d};\n", p->a_zp, p->b_zp, p->out_zp,
                 p->rq.m, p->rq.n, p->out_min, p->out_max);
         fprintf(c, "    fv_mul_s8_ref(&p, %s, ad, %s, bd, %s, yd);\n", a8, b8, y);
+        e->used |= K_ELTWISE_S8;
       }
-      e->used |= K_ELTWISE_S8;
     } else {
-      fprintf(c, "    fv_binary_f32_ref(%s, %s, ad, %s, bd, %s, yd);\n", binary_name(n->op), x, b, y);
-      e->used |= K_BINARY_F32;
+      const int sa = uk_plane_step(xd, yd), sb = uk_plane_step(bd, yd);
+      if (sa >= 0 && sb >= 0 && n->op != FV_OP_POW && (sa == 2 || sb == 2)) {  /* per channel, one plane broadcast */
+        const long long plane = (long long)(yd[2] * yd[3]);
+        fprintf(c, "    const size_t plane = %lld;\n    for (int ch = 0; ch < %d; ch++) {\n"
+                   "      const uk_call u = {.kind = UK_BINARY, .op = %s, .x = %s%s, .sa = %d, .b = %s%s, .sb = %d, .y = %s + ch * plane};\n"
+                   "      run_uk(ctx, &u, plane, UK_GRAIN);\n    }\n",
+                plane, (int)yd[1], binary_name(n->op), x, sa == 1 ? " + ch * plane" : "", sa ? 1 : 0, b,
+                sb == 1 ? " + ch * plane" : "", sb ? 1 : 0, y);
+        e->used |= K_UK_BINARY;
+      } else if (sa >= 0 && sb >= 0 && n->op != FV_OP_POW) {
+        fprintf(c, "    const uk_call u = {.kind = UK_BINARY, .op = %s, .x = %s, .sa = %d, .b = %s, .sb = %d, .y = %s};\n"
+                   "    run_uk(ctx, &u, %lld, UK_GRAIN);\n", binary_name(n->op), x, sa, b, sb, y, (long long)count);
+        e->used |= K_UK_BINARY;
+      } else {
+        fprintf(c, "    fv_binary_f32_ref(%s, %s, ad, %s, bd, %s, yd);\n", binary_name(n->op), x, b, y);
+        e->used |= K_BINARY_F32;
+      }
     }
     break;
   default:
@@ -532,8 +618,9 @@ static fv_status emit_node(emitter *e, int ni, fv_error *err) {
     if (n->op == FV_OP_BATCHNORM)
       return fv_fail(err, FV_ERR_UNSUPPORTED, "%s: node \"%s\": a BatchNormalization not folded into a Conv", g->path, n->name);
     if (s8) {
-      fprintf(c, "    fv_lut_s8_ref(n%d_lut, %s, %s, %lld);\n", ni, x, y, (long long)count);
-      e->used |= K_ELTWISE_S8;
+      fprintf(c, "    const uk_call u = {.kind = UK_LUT, .p = n%d_lut, .x = %s, .y = %s};\n    run_uk(ctx, &u, %lld, UK_GRAIN);\n", ni,
+              x, y, (long long)count);
+      e->used |= K_UK_REQUANT;
     } else {
       fv_activation a = fv_node_activation(n);
       if (n->op == FV_OP_FLOOR) a.op = FV_UNARY_FLOOR;
@@ -541,8 +628,9 @@ static fv_status emit_node(emitter *e, int ni, fv_error *err) {
       print_float(c, a.alpha);
       fputs(", ", c);
       print_float(c, a.beta);
-      fprintf(c, "};\n    fv_unary_f32_ref(act, %s, %s, %lld);\n", x, y, (long long)count);
-      e->used |= K_UNARY_F32;
+      fprintf(c, "};\n    const uk_call u = {.kind = UK_UNARY, .act = act, .x = %s, .y = %s};\n    run_uk(ctx, &u, %lld, UK_GRAIN);\n", x,
+              y, (long long)count);
+      e->used |= K_UK_BINARY;
     }
     break;
   }
@@ -643,7 +731,8 @@ fv_status fv_emit(const fv_graph *g, const fv_mem_plan *plan, const fv_emit_opts
   fv_status st = make_dirs(dir, err);
   if (st) return st;
   FILE *body = tmpfile();  /* the layer calls, written before the header that precedes them */
-  emitter e = {g, plan, o, tmpfile(), tmpfile(), tmpfile(), 0, board_s8_isa(o->board), board_f32_isa(o->board), 0};
+  emitter e = {g, plan, o, tmpfile(), tmpfile(), tmpfile(), 0, board_s8_isa(o->board), board_f32_isa(o->board),
+               board_uk_isa(o->board), 0};
   char *emitted = calloc((size_t)g->num_tensors + 1, 1);
   int *ins = malloc(sizeof(int) * (size_t)(g->num_inputs + 1)), *outs = malloc(sizeof(int) * (size_t)(g->num_outputs + 1));
   if (!e.c || !e.w || !e.h || !body || !emitted || !ins || !outs) {
@@ -671,7 +760,8 @@ fv_status fv_emit(const fv_graph *g, const fv_mem_plan *plan, const fv_emit_opts
           plan->lower_bound ? (double)plan->arena_size / (double)plan->lower_bound : 1.0, (long long)plan->state_size,
           plan->num_steps);
   fprintf(c, "#include <math.h>\n#include <stdint.h>\n#include <string.h>\n\n#include \"fovea/fp16.h\"\n#include \"fovea/kernels.h\"\n"
-          "%s#include \"model.h\"\n#include \"weights.h\"\n\n", e.used & (K_CONV_S8_FAST | K_CONV_F32_FAST) ? "#include \"conv2d_s8.h\"\n" : "");
+          "%s%s#include \"model.h\"\n#include \"weights.h\"\n\n", e.used & (K_CONV_S8_FAST | K_CONV_F32_FAST) ? "#include \"conv2d_s8.h\"\n" : "",
+          e.used & K_UK_ANY ? "#include \"ukernels.h\"\n" : "");
   int64_t scratch_off = (plan->arena_size + FV_PLAN_ALIGN - 1) / FV_PLAN_ALIGN * FV_PLAN_ALIGN;
   fprintf(c, "/* Convolution scratch (%s kernels), one slot per thread, after the planned buffers. */\n"
              "#define MODEL_SCRATCH_OFFSET %lld\n\n", fv_conv_isa_name(e.s8_isa), (long long)scratch_off);
@@ -733,6 +823,41 @@ fv_status fv_emit(const fv_graph *g, const fv_mem_plan *plan, const fv_emit_opts
           "  conv_job j = {isa, p, packed, x, y, rows, ctx->arena + MODEL_SCRATCH_OFFSET};\n"
           "#if FV_THREADS > 1\n  ctx->pool.job = conv_rows;\n  ctx->pool.arg = &j;\n  pthread_barrier_wait(&ctx->pool.start);\n"
           "  conv_rows(&j, 0);\n  pthread_barrier_wait(&ctx->pool.done);\n#else\n  conv_rows(&j, 0);\n#endif\n}\n\n", c);
+  }
+  if (e.used & (K_UK_ANY & ~K_UK_SHUFFLE)) {
+    const char *I = e.uk_isa;
+    fputs("/* The elementwise and data-movement layers (ukernels.h): one record per call,\n"
+          " * [0, total) split over the pool in multiples of a grain (elements or rows). */\n"
+          "enum { UK_REQUANT, UK_LUT, UK_ADD, UK_QUANT, UK_DEQUANT, UK_POOL, UK_RESIZE, UK_BINARY, UK_UNARY };\n"
+          "#define UK_GRAIN 256\n#define UK_SPLIT_MIN 65536  /* work units below which one thread does it all */\n"
+          "typedef struct uk_call {\n  int kind, op, sa, sb;\n  const void *x, *b, *p;\n  void *y;\n  int32_t zp0, zp1;\n"
+          "  float scale;\n  fv_requant rq;\n  fv_activation act;\n  int in_h, in_w, out_h, out_w;\n} uk_call;\n\n"
+          "static void uk_range(const uk_call *u, size_t b, size_t e) {\n  switch (u->kind) {\n", c);
+    if (e.used & K_UK_REQUANT)
+      fprintf(c, "  case UK_REQUANT:\n    fv_requantize_s8_%s((const int8_t *)u->x + b, e - b, u->zp0, u->rq, u->zp1, (int8_t *)u->y + b);\n    break;\n"
+                 "  case UK_LUT: fv_lut_s8_%s(u->p, (const int8_t *)u->x + b, (int8_t *)u->y + b, e - b); break;\n", I, I);
+    if (e.used & K_UK_ADD)
+      fprintf(c, "  case UK_ADD:\n    fv_add_s8_%s(u->p, (const int8_t *)u->x + b * u->sa, u->sa, (const int8_t *)u->b + b * u->sb, u->sb,\n"
+                 "                (int8_t *)u->y + b, e - b);\n    break;\n", I);
+    if (e.used & K_UK_QUANT)
+      fprintf(c, "  case UK_QUANT: fv_quantize_s8_%s((const float *)u->x + b, e - b, u->scale, u->zp0, (int8_t *)u->y + b); break;\n"
+                 "  case UK_DEQUANT: fv_dequantize_s8_%s((const int8_t *)u->x + b, e - b, u->scale, u->zp0, (float *)u->y + b); break;\n", I, I);
+    if (e.used & K_UK_POOL)
+      fprintf(c, "  case UK_POOL: fv_maxpool2x2_s8_%s(u->x, u->in_h, u->in_w, u->y, u->out_h, u->out_w, (int)b, (int)e); break;\n", I);
+    if (e.used & K_UK_RESIZE) fprintf(c, "  case UK_RESIZE: fv_resize2x_s8_%s(u->x, u->in_h, u->in_w, u->y, (int)b, (int)e); break;\n", I);
+    if (e.used & K_UK_BINARY)
+      fprintf(c, "  case UK_BINARY:\n    fv_binary_f32_%s((fv_binary_op)u->op, (const float *)u->x + b * u->sa, u->sa, (const float *)u->b + b * u->sb,\n"
+                 "                    u->sb, (float *)u->y + b, e - b);\n    break;\n"
+                 "  case UK_UNARY: fv_unary_f32_%s(u->act, (const float *)u->x + b, (float *)u->y + b, e - b); break;\n", I, I);
+    fputs("  default: break;\n  }\n}\n\n"
+          "#if FV_THREADS > 1\ntypedef struct uk_job {\n  const uk_call *u;\n  size_t total, grain;\n} uk_job;\n\n"
+          "static void uk_rows(void *arg, int worker) {\n  const uk_job *j = arg;\n  const size_t units = (j->total + j->grain - 1) / j->grain;\n"
+          "  size_t b = units * (size_t)worker / FV_THREADS * j->grain, e = units * (size_t)(worker + 1) / FV_THREADS * j->grain;\n"
+          "  if (e > j->total) e = j->total;\n  if (b < e) uk_range(j->u, b, e);\n}\n#endif\n\n"
+          "static void run_uk(model_context *ctx, const uk_call *u, size_t total, size_t grain) {\n"
+          "#if FV_THREADS > 1\n  if (total * (grain > 1 ? 4096 : 1) >= UK_SPLIT_MIN) {\n    uk_job j = {u, total, grain};\n"
+          "    ctx->pool.job = uk_rows;\n    ctx->pool.arg = &j;\n    pthread_barrier_wait(&ctx->pool.start);\n    uk_rows(&j, 0);\n"
+          "    pthread_barrier_wait(&ctx->pool.done);\n    return;\n  }\n#endif\n  (void)ctx;\n  (void)grain;\n  uk_range(u, 0, total);\n}\n\n", c);
   }
   fputs("#if FV_THREADS > 1\nstatic void *worker_main(void *arg) {\n  struct worker *w = arg;\n  fv_pool *pool = &w->ctx->pool;\n"
         "  for (;;) {\n    pthread_barrier_wait(&pool->start);\n    pool->job(pool->arg, w->index);\n"
@@ -850,6 +975,15 @@ fv_status fv_emit(const fv_graph *g, const fv_mem_plan *plan, const fv_emit_opts
   for (size_t i = 0; !st && i < sizeof always_files / sizeof always_files[0]; i++) st = copy_embedded(dir, always_files[i], err);
   for (size_t i = 0; !st && i < sizeof family_files / sizeof family_files[0]; i++)
     if (e.used & family_files[i].family) st = copy_embedded(dir, family_files[i].file, err);
+  if (!st && (e.used & K_UK_ANY)) st = copy_embedded(dir, "runtime/kernels/ukernels.h", err);
+  for (size_t i = 0; !st && i < sizeof uk_files / sizeof uk_files[0]; i++) {
+    if (!(e.used & uk_files[i].family)) continue;
+    char path[128];
+    snprintf(path, sizeof path, "runtime/kernels/%s_scalar.c", uk_files[i].op);
+    st = copy_embedded(dir, path, err);
+    snprintf(path, sizeof path, "runtime/kernels/%s_%s.c", uk_files[i].op, e.uk_isa);
+    if (!st && strcmp(e.uk_isa, "scalar")) st = copy_embedded(dir, path, err);
+  }
   if (!st) st = copy_embedded(dir, "codegen/templates/model_run.c", err);
   if (!st) {
     char mk[4096];

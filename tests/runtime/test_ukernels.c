@@ -343,11 +343,39 @@ static void test_unary_f32(void **state) {
   }
 }
 
+/* --- pixel (un)shuffle ------------------------------------------------------------ */
+
+static void test_shuffle(void **state) {
+  (void)state;
+  static const size_t elems[] = {1, 2, 4, 8, 3};
+  for (int it = 0; it < 100; it++) {
+    const int block = rnd_range(1, 3), c = rnd_range(1, 5), h = block * rnd_range(1, 7), w = block * rnd_range(1, 33);
+    const size_t elem = elems[it % 5], n = (size_t)c * h * w * elem;
+    const fv_shuffle_order order = it & 1 ? FV_SHUFFLE_CRD : FV_SHUFFLE_DCR;
+    unsigned char *x = xmalloc(n), *want = xmalloc(n), *got = xmalloc(n);
+    for (size_t i = 0; i < n; i++) x[i] = (unsigned char)rnd32();
+    fv_space_to_depth_ref(order, block, c, h, w, elem, x, want);
+    memset(got, 0x5a, n);
+    fv_space_to_depth_scalar(order, block, c, h, w, elem, x, got);
+    assert_memory_equal(got, want, n);
+    /* depth to space of c * block^2 channels of h x w */
+    const int dc = c * block * block;
+    const size_t dn = (size_t)dc * h * w * elem;
+    unsigned char *dx = xmalloc(dn), *dwant = xmalloc(dn), *dgot = xmalloc(dn);
+    for (size_t i = 0; i < dn; i++) dx[i] = (unsigned char)rnd32();
+    fv_depth_to_space_ref(order, block, dc, h, w, elem, dx, dwant);
+    memset(dgot, 0x5a, dn);
+    fv_depth_to_space_scalar(order, block, dc, h, w, elem, dx, dgot);
+    assert_memory_equal(dgot, dwant, dn);
+    free(x), free(want), free(got), free(dx), free(dwant), free(dgot);
+  }
+}
+
 int main(void) {
   const struct CMUnitTest tests[] = {
       cmocka_unit_test(test_requantize), cmocka_unit_test(test_lut),          cmocka_unit_test(test_add),
       cmocka_unit_test(test_quantize),   cmocka_unit_test(test_maxpool),      cmocka_unit_test(test_resize2x),
-      cmocka_unit_test(test_binary_f32), cmocka_unit_test(test_unary_f32),
+      cmocka_unit_test(test_binary_f32), cmocka_unit_test(test_unary_f32),    cmocka_unit_test(test_shuffle),
   };
   return cmocka_run_group_tests(tests, NULL, NULL);
 }
