@@ -54,15 +54,14 @@ static const struct { unsigned family; const char *file; } family_files[] = {
     {K_FP16, "runtime/fp16.c"},
     {K_UK_BINARY, "runtime/kernels/unary_f32_ref.c"},  /* the scalar unary code's other operators */
     {K_UK_SHUFFLE, "runtime/kernels/shuffle_scalar.c"}, {K_UK_SHUFFLE, "runtime/kernels/shuffle_ref.c"},
-    /* the dispatcher references every variant; each compiles to nothing off its ISA */
+    /* each dispatcher references every variant of its type; each compiles to nothing off its ISA */
     {K_CONV_S8_FAST, "runtime/kernels/conv2d_s8.h"}, {K_CONV_S8_FAST, "runtime/kernels/conv2d_s8_pack.c"},
     {K_CONV_S8_FAST, "runtime/kernels/conv2d_s8_ref.c"}, {K_CONV_S8_FAST, "runtime/kernels/conv_geometry.h"},
     {K_CONV_S8_FAST, "runtime/kernels/conv2d_s8_avx2.c"}, {K_CONV_S8_FAST, "runtime/kernels/conv2d_s8_avx512vnni.c"},
     {K_CONV_S8_FAST, "runtime/kernels/conv2d_s8_neon.c"}, {K_CONV_S8_FAST, "runtime/kernels/conv2d_s8_neondot.c"},
-    {K_CONV_S8_FAST, "runtime/kernels/conv2d_f32_ref.c"}, {K_CONV_S8_FAST, "runtime/kernels/conv2d_f32_avx512.c"},
-    {K_CONV_S8_FAST, "runtime/kernels/conv2d_f32_neon.c"}, {K_CONV_S8_FAST, "runtime/kernels/conv2d_f16_neonfp16.c"},
-    {K_CONV_S8_FAST, "runtime/kernels/unary_f32_ref.c"}, {K_CONV_S8_FAST, "runtime/fp16.c"},
+    {K_CONV_S8_FAST, "runtime/fp16.c"},  /* the generic repacking's fp16 branch; no float convolution code */
     {K_CONV_F32_FAST, "runtime/kernels/conv2d_s8.h"}, {K_CONV_F32_FAST, "runtime/kernels/conv2d_s8_pack.c"},
+    {K_CONV_F32_FAST, "runtime/kernels/conv2d_f32_pack.c"},
     {K_CONV_F32_FAST, "runtime/kernels/conv2d_s8_ref.c"}, {K_CONV_F32_FAST, "runtime/kernels/conv_geometry.h"},
     {K_CONV_F32_FAST, "runtime/kernels/conv2d_s8_avx2.c"}, {K_CONV_F32_FAST, "runtime/kernels/conv2d_s8_avx512vnni.c"},
     {K_CONV_F32_FAST, "runtime/kernels/conv2d_s8_neon.c"}, {K_CONV_F32_FAST, "runtime/kernels/conv2d_s8_neondot.c"},

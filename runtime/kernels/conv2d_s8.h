@@ -164,6 +164,12 @@ int fv_conv_layout_init(fv_conv_layout *L, fv_conv_isa isa, fv_conv_dtype dt, co
 /* Checks that packed was made for this isa, dtype and geometry. */
 int fv_conv_packed_matches(const void *packed, fv_conv_isa isa, fv_conv_dtype dt, const fv_conv2d_params *g);
 
+/* Shared by the int8 (conv2d_s8_pack.c) and float (conv2d_f32_pack.c) halves:
+ * the blob header of a layout, and whether this CPU runs isa (x86: cpuid; Arm:
+ * the board's flags decided at compile time). */
+void fv_conv_header_init(fv_conv_header *h, const fv_conv_layout *L, const fv_conv2d_params *g);
+int fv_conv_cpu_has(fv_conv_isa isa);
+
 /* Column range [*q_lo, *q_hi) of phase ph that lies inside the input. */
 static inline void fv_conv_phase_range(const fv_conv2d_params *g, const fv_conv_layout *L, int ph, int *q_lo,
                                        int *q_hi) {

@@ -1,6 +1,8 @@
-/* Portable part of the optimized convolutions (conv2d_s8.h): layouts, weight
- * packing for every variant (the code generator packs on the host for the
- * target), the input-row ring, the scalar REF variants and the dispatchers.
+/* Portable part of the optimized convolutions (conv2d_s8.h): layouts, int8
+ * weight packing for every variant (the code generator packs on the host for
+ * the target), the input-row ring, the scalar int8 REF variant and the int8
+ * dispatcher.  The float side (packing, REF variants, dispatch) is
+ * conv2d_f32_pack.c, so an int8 program carries no float convolution code.
  * No SIMD here: the same blob comes out on every build. */
 #include <limits.h>
 #include <string.h>
@@ -81,7 +83,7 @@ int fv_conv_layout_init(fv_conv_layout *L, fv_conv_isa isa, fv_conv_dtype dt, co
   return 0;
 }
 
-static void header_init(fv_conv_header *h, const fv_conv_layout *L, const fv_conv2d_params *g) {
+void fv_conv_header_init(fv_conv_header *h, const fv_conv_layout *L, const fv_conv2d_params *g) {
   memset(h, 0, sizeof *h);
   h->magic = FV_CONV_MAGIC;
   h->isa = L->isa, h->dtype = L->dt, h->in_c = g->in_c, h->out_c = g->out_c, h->k_h = g->k_h, h->k_w = g->k_w;
@@ -134,7 +136,7 @@ int fv_conv2d_s8_pack(fv_conv_isa isa, const fv_conv2d_s8_params *p, const int8_
   uint8_t *blob = packed;
   memset(blob, 0, L.packed_bytes);
   fv_conv_header h;
-  header_init(&h, &L, g);
+  fv_conv_header_init(&h, &L, g);
   h.in_zp = p->in_zp, h.out_zp = p->out_zp, h.out_min = p->out_min, h.out_max = p->out_max;
   for (int o = 0; o < g->out_c; o++)
     if (p->rq_pos[o].m != p->rq_neg[o].m || p->rq_pos[o].n != p->rq_neg[o].n) h.leaky = 1;
@@ -297,7 +299,7 @@ static void s8_run_ref(const fv_conv_layout *L, const fv_conv2d_s8_params *p, co
 /* --- dispatch --------------------------------------------------------------------- */
 
 #if defined(__x86_64__) || defined(__i386__)
-static int cpu_has(fv_conv_isa isa) {
+int fv_conv_cpu_has(fv_conv_isa isa) {
   __builtin_cpu_init();
   switch (isa) {
   case FV_ISA_AVX2: return __builtin_cpu_supports("avx2") != 0;
@@ -309,7 +311,7 @@ static int cpu_has(fv_conv_isa isa) {
   }
 }
 #else
-static int cpu_has(fv_conv_isa isa) {  /* Arm: the board's flags decide at compile time */
+int fv_conv_cpu_has(fv_conv_isa isa) {  /* Arm: the board's flags decide at compile time */
   (void)isa;
   return 1;
 }
@@ -324,7 +326,7 @@ static fv_conv2d_s8_run_fn s8_kernel(fv_conv_isa isa) {
   case FV_ISA_NEONDOT: f = fv_conv2d_s8_neondot_kernel(); break;
   default: return NULL;
   }
-  return f && cpu_has(isa) ? f : NULL;
+  return f && fv_conv_cpu_has(isa) ? f : NULL;
 }
 
 int fv_conv2d_s8_isa_available(fv_conv_isa isa) { return isa == FV_ISA_REF || s8_kernel(isa) != NULL; }
@@ -355,171 +357,3 @@ int fv_conv2d_s8_run(fv_conv_isa isa, const fv_conv2d_s8_params *p, const void *
   return 0;
 }
 
-/* --- f32 and f16 -------------------------------------------------------------------- */
-
-static int float_pack(fv_conv_isa isa, fv_conv_dtype dt, const fv_conv2d_params *g, const void *w, const void *bias,
-                      void *packed) {
-  fv_conv_layout L;
-  if (fv_conv_layout_init(&L, isa, dt, g)) return -1;
-  uint8_t *blob = packed;
-  memset(blob, 0, L.packed_bytes);
-  fv_conv_header h;
-  header_init(&h, &L, g);
-  memcpy(blob, &h, sizeof h);
-  const int taps = g->k_h * g->k_w;
-  const size_t nw = (size_t)g->out_c * g->in_c * taps;
-  for (int o = 0; o < L.out_c_pad; o++) {
-    float b = 0.0f;
-    if (o < g->out_c && bias) b = dt == FV_DT_F32 ? ((const float *)bias)[o] : fv_f32_from_f16(((const uint16_t *)bias)[o]);
-    fv_conv_chan c = {0, 0, 0, 0, 0, 0, 0, 0};
-    memcpy(&c.bias, &b, sizeof b);
-    memcpy(blob + L.chan_off + sizeof c * o, &c, sizeof c);
-  }
-  uint8_t *wb = blob + L.w_off;
-  if (isa == FV_ISA_REF) {
-    memcpy(wb, w, nw * L.welem);
-    return 0;
-  }
-  const size_t block_stride = (size_t)L.ksteps * L.nr * L.welem;
-  for (int b = 0; b < L.blocks; b++) {
-    const int nr_b = L.pad_oc || (b + 1) * L.nr <= g->out_c ? L.nr : g->out_c - b * L.nr;
-    for (int k = 0; k < L.ksteps; k++)  /* kg = 1: k-step = (ic, ky, kx), the reference's order */
-      for (int j = 0; j < nr_b; j++) {
-        const int oc = b * L.nr + j;
-        float v = 0.0f;
-        if (oc < g->out_c) {
-          const size_t i = (size_t)oc * g->in_c * taps + k;
-          v = dt == FV_DT_F32 ? ((const float *)w)[i] : fv_f32_from_f16(((const uint16_t *)w)[i]);
-        }
-        memcpy(wb + b * block_stride + ((size_t)k * nr_b + j) * sizeof v, &v, sizeof v);
-      }
-  }
-  return 0;
-}
-
-/* out = act(bias + sum of x*w over the taps inside, in (ic, ky, kx) order) */
-static float float_ref_pixel(const fv_conv_layout *L, const fv_conv2d_params *g, const void *packed, const void *x,
-                             int oc, int oy, int ox) {
-  const uint8_t *wb = (const uint8_t *)packed + L->w_off;
-  const int taps = g->k_h * g->k_w;
-  float acc;
-  memcpy(&acc, &chans(packed)[oc].bias, sizeof acc);
-  for (int ic = 0; ic < g->in_c; ic++)
-    for (int ky = 0; ky < g->k_h; ky++) {
-      const int iy = oy * g->stride_h - g->pad_top + ky * g->dil_h;
-      if (iy < 0 || iy >= g->in_h) continue;
-      for (int kx = 0; kx < g->k_w; kx++) {
-        const int ix = ox * g->stride_w - g->pad_left + kx * g->dil_w;
-        if (ix < 0 || ix >= g->in_w) continue;
-        const size_t xi = ((size_t)ic * g->in_h + iy) * g->in_w + ix, wi = ((size_t)oc * g->in_c + ic) * taps + ky * g->k_w + kx;
-        float xv, wv;
-        if (L->dt == FV_DT_F32) {
-          xv = ((const float *)x)[xi];
-          memcpy(&wv, wb + wi * sizeof wv, sizeof wv);
-        } else {
-          uint16_t wh;
-          memcpy(&wh, wb + wi * sizeof wh, sizeof wh);
-          xv = fv_f32_from_f16(((const uint16_t *)x)[xi]), wv = fv_f32_from_f16(wh);
-        }
-        acc += xv * wv;
-      }
-    }
-  return fv_unary_f32(g->act, acc);
-}
-
-/* Round to binary16 saturating at +-65504, as fv_round_f16_ref does. */
-static uint16_t f16_saturate(float v) {
-  if (v > FV_F16_MAX) v = FV_F16_MAX;
-  if (v < -FV_F16_MAX) v = -FV_F16_MAX;
-  return fv_f16_from_f32(v);
-}
-
-static int f32_cpu_isa(fv_conv_isa isa) {
-  switch (isa) {
-  case FV_ISA_REF: return 1;
-  case FV_ISA_AVX512F: return fv_conv2d_f32_avx512_kernel() && cpu_has(isa);
-  case FV_ISA_NEON: return fv_conv2d_f32_neon_kernel() != NULL;
-  default: return 0;
-  }
-}
-
-int fv_conv2d_f32_isa_available(fv_conv_isa isa) { return f32_cpu_isa(isa); }
-
-fv_conv_isa fv_conv2d_f32_best_isa(void) {
-  return f32_cpu_isa(FV_ISA_AVX512F) ? FV_ISA_AVX512F : f32_cpu_isa(FV_ISA_NEON) ? FV_ISA_NEON : FV_ISA_REF;
-}
-
-size_t fv_conv2d_f32_packed_size(fv_conv_isa isa, const fv_conv2d_params *g) {
-  fv_conv_layout L;
-  return fv_conv_layout_init(&L, isa, FV_DT_F32, g) ? 0 : L.packed_bytes;
-}
-
-int fv_conv2d_f32_pack(fv_conv_isa isa, const fv_conv2d_params *g, const float *w, const float *bias,
-                       void *packed) {
-  return float_pack(isa, FV_DT_F32, g, w, bias, packed);
-}
-
-size_t fv_conv2d_f32_scratch_size(fv_conv_isa isa, const fv_conv2d_params *g, int rows) {
-  (void)rows;
-  fv_conv_layout L;
-  return fv_conv_layout_init(&L, isa, FV_DT_F32, g) ? 0 : L.scratch_bytes;
-}
-
-int fv_conv2d_f32_run(fv_conv_isa isa, const fv_conv2d_params *g, const void *packed, const float *x, float *y,
-                      int oy_begin, int oy_end, void *scratch) {
-  fv_conv_layout L;
-  if (fv_conv_layout_init(&L, isa, FV_DT_F32, g) || !fv_conv_packed_matches(packed, isa, FV_DT_F32, g) ||
-      !rows_ok(oy_begin, oy_end, g->out_h) || !f32_cpu_isa(isa))
-    return -1;
-  if (isa == FV_ISA_REF) {
-    for (int oc = 0; oc < g->out_c; oc++)
-      for (int oy = oy_begin; oy < oy_end; oy++)
-        for (int ox = 0; ox < g->out_w; ox++)
-          y[((size_t)oc * g->out_h + oy) * g->out_w + ox] = float_ref_pixel(&L, g, packed, x, oc, oy, ox);
-    return 0;
-  }
-  fv_conv2d_f32_run_fn f = isa == FV_ISA_AVX512F ? fv_conv2d_f32_avx512_kernel() : fv_conv2d_f32_neon_kernel();
-  if (oy_begin < oy_end) f(&L, g, packed, x, y, oy_begin, oy_end, scratch);
-  return 0;
-}
-
-static int f16_cpu_isa(fv_conv_isa isa) {
-  return isa == FV_ISA_REF || (isa == FV_ISA_NEONFP16 && fv_conv2d_f16_neonfp16_kernel() != NULL);
-}
-
-int fv_conv2d_f16_isa_available(fv_conv_isa isa) { return f16_cpu_isa(isa); }
-
-fv_conv_isa fv_conv2d_f16_best_isa(void) { return f16_cpu_isa(FV_ISA_NEONFP16) ? FV_ISA_NEONFP16 : FV_ISA_REF; }
-
-size_t fv_conv2d_f16_packed_size(fv_conv_isa isa, const fv_conv2d_params *g) {
-  fv_conv_layout L;
-  return fv_conv_layout_init(&L, isa, FV_DT_F16, g) ? 0 : L.packed_bytes;
-}
-
-int fv_conv2d_f16_pack(fv_conv_isa isa, const fv_conv2d_params *g, const uint16_t *w, const uint16_t *bias,
-                       void *packed) {
-  return float_pack(isa, FV_DT_F16, g, w, bias, packed);
-}
-
-size_t fv_conv2d_f16_scratch_size(fv_conv_isa isa, const fv_conv2d_params *g, int rows) {
-  (void)rows;
-  fv_conv_layout L;
-  return fv_conv_layout_init(&L, isa, FV_DT_F16, g) ? 0 : L.scratch_bytes;
-}
-
-int fv_conv2d_f16_run(fv_conv_isa isa, const fv_conv2d_params *g, const void *packed, const uint16_t *x,
-                      uint16_t *y, int oy_begin, int oy_end, void *scratch) {
-  fv_conv_layout L;
-  if (fv_conv_layout_init(&L, isa, FV_DT_F16, g) || !fv_conv_packed_matches(packed, isa, FV_DT_F16, g) ||
-      !rows_ok(oy_begin, oy_end, g->out_h) || !f16_cpu_isa(isa))
-    return -1;
-  if (isa == FV_ISA_REF) {
-    for (int oc = 0; oc < g->out_c; oc++)
-      for (int oy = oy_begin; oy < oy_end; oy++)
-        for (int ox = 0; ox < g->out_w; ox++)
-          y[((size_t)oc * g->out_h + oy) * g->out_w + ox] = f16_saturate(float_ref_pixel(&L, g, packed, x, oc, oy, ox));
-    return 0;
-  }
-  if (oy_begin < oy_end) fv_conv2d_f16_neonfp16_kernel()(&L, g, packed, x, y, oy_begin, oy_end, scratch);
-  return 0;
-}
