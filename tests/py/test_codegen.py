@@ -194,11 +194,11 @@ def poisoned_arena_changes_nothing_and_unused_kernels_are_left_out():
         run_generated(d, os.path.join(fdir, "*"), out, binary="model_run_poison")
         assert_same_outputs(out, ref, "rdae8 int8 with a poisoned arena")
         kernels = os.listdir(os.path.join(d, "fovea", "kernels"))
-        # int8 2x2 max pooling only: its optimized kernel and no other pooling code (the
-        # convolution dispatcher still brings the float convolutions along: conv2d_s8_pack.c
-        # dispatches both)
+        # int8 2x2 max pooling only: its optimized kernel and no other pooling code; int8
+        # convolutions without the float ones (conv2d_f32_pack.c dispatches those)
         assert "maxpool2x2_s8_scalar.c" in kernels, kernels
         assert "pool2d_f32_ref.c" not in kernels and "pool2d_s8_ref.c" not in kernels, kernels
+        assert not [k for k in kernels if k.startswith(("conv2d_f32", "conv2d_f16"))], kernels
     with tempfile.TemporaryDirectory() as tmp:  # DeepFocus has no pooling: no pooling code
         d = compile_model(os.path.join(ROOT, "models", "deepfocus.onnx"), "fp32", None, tmp, 48, 64)
         kernels = os.listdir(os.path.join(d, "fovea", "kernels"))
