@@ -41,6 +41,7 @@ enum family {
 static const struct { unsigned family; const char *op; } uk_files[] = {
     {K_UK_REQUANT, "requantize_s8"}, {K_UK_ADD, "add_s8"},         {K_UK_QUANT, "quantize_s8"},
     {K_UK_POOL, "maxpool2x2_s8"},    {K_UK_RESIZE, "resize2x_s8"}, {K_UK_BINARY, "binary_f32"},
+    {K_UK_SHUFFLE, "shuffle"},
 };
 
 static const struct { unsigned family; const char *file; } family_files[] = {
@@ -53,7 +54,7 @@ static const struct { unsigned family; const char *file; } family_files[] = {
     {K_ELTWISE_S8, "runtime/kernels/eltwise_s8_ref.c"}, {K_QUANTIZE, "runtime/kernels/quantize_ref.c"},
     {K_FP16, "runtime/fp16.c"},
     {K_UK_BINARY, "runtime/kernels/unary_f32_ref.c"},  /* the scalar unary code's other operators */
-    {K_UK_SHUFFLE, "runtime/kernels/shuffle_scalar.c"}, {K_UK_SHUFFLE, "runtime/kernels/shuffle_ref.c"},
+    {K_UK_SHUFFLE, "runtime/kernels/shuffle_ref.c"},  /* element sizes the typed copies do not take */
     /* each dispatcher references every variant of its type; each compiles to nothing off its ISA */
     {K_CONV_S8_FAST, "runtime/kernels/conv2d_s8.h"}, {K_CONV_S8_FAST, "runtime/kernels/conv2d_s8_pack.c"},
     {K_CONV_S8_FAST, "runtime/kernels/conv2d_s8_ref.c"}, {K_CONV_S8_FAST, "runtime/kernels/conv_geometry.h"},
@@ -513,8 +514,8 @@ static fv_status emit_node(emitter *e, int ni, fv_error *err) {
   }
   case FV_OP_SPACE_TO_DEPTH:
   case FV_OP_DEPTH_TO_SPACE:
-    fprintf(c, "    fv_%s_scalar(%s, %d, %d, %d, %d, %lld, %s, %s);\n",
-            n->op == FV_OP_SPACE_TO_DEPTH ? "space_to_depth" : "depth_to_space",
+    fprintf(c, "    fv_%s_%s(%s, %d, %d, %d, %d, %lld, %s, %s);\n",
+            n->op == FV_OP_SPACE_TO_DEPTH ? "space_to_depth" : "depth_to_space", n->op == FV_OP_SPACE_TO_DEPTH ? e->uk_isa : "scalar",
             n->attrs.order == FV_SHUFFLE_CRD ? "FV_SHUFFLE_CRD" : "FV_SHUFFLE_DCR", n->attrs.block, (int)xd[1], (int)xd[2],
             (int)xd[3], (long long)pad_or_elem, x, y);
     e->used |= K_UK_SHUFFLE;

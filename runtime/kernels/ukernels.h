@@ -57,9 +57,13 @@ FV_UKERNEL_DECL(avx2)
 FV_UKERNEL_DECL(avx512)
 FV_UKERNEL_DECL(neon)
 
-/* Pixel (un)shuffle with typed element copies (portable C only: shuffle_scalar.c) */
+/* Pixel (un)shuffle with typed element copies (shuffle_scalar.c); SpaceToDepth by 2
+ * of 4-byte elements also vectorized (shuffle_<isa>.c), the rest the scalar code */
 void fv_space_to_depth_scalar(fv_shuffle_order order, int block, int c, int h, int w, size_t elem, const void *x, void *y);
 void fv_depth_to_space_scalar(fv_shuffle_order order, int block, int c, int h, int w, size_t elem, const void *x, void *y);
+void fv_space_to_depth_avx2(fv_shuffle_order order, int block, int c, int h, int w, size_t elem, const void *x, void *y);
+void fv_space_to_depth_avx512(fv_shuffle_order order, int block, int c, int h, int w, size_t elem, const void *x, void *y);
+void fv_space_to_depth_neon(fv_shuffle_order order, int block, int c, int h, int w, size_t elem, const void *x, void *y);
 
 /* Whether the binary kernels take op (POW stays with the reference). */
 static inline int fv_binary_f32_fast_op(fv_binary_op op) { return op != FV_BINARY_POW; }

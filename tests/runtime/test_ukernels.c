@@ -347,17 +347,25 @@ static void test_unary_f32(void **state) {
 
 static void test_shuffle(void **state) {
   (void)state;
-  static const size_t elems[] = {1, 2, 4, 8, 3};
+  static const size_t elems[] = {4, 1, 4, 2, 4, 8, 3};
   for (int it = 0; it < 100; it++) {
-    const int block = rnd_range(1, 3), c = rnd_range(1, 5), h = block * rnd_range(1, 7), w = block * rnd_range(1, 33);
-    const size_t elem = elems[it % 5], n = (size_t)c * h * w * elem;
+    const int block = it % 3 ? 2 : rnd_range(1, 3), c = rnd_range(1, 5), h = block * rnd_range(1, 7),
+              w = block * rnd_range(1, 40) + (it % 4 == 1);  /* an odd width: the last column is dropped */
+    const size_t elem = elems[it % 7], n = (size_t)c * h * w * elem;
     const fv_shuffle_order order = it & 1 ? FV_SHUFFLE_CRD : FV_SHUFFLE_DCR;
     unsigned char *x = xmalloc(n), *want = xmalloc(n), *got = xmalloc(n);
     for (size_t i = 0; i < n; i++) x[i] = (unsigned char)rnd32();
     fv_space_to_depth_ref(order, block, c, h, w, elem, x, want);
-    memset(got, 0x5a, n);
-    fv_space_to_depth_scalar(order, block, c, h, w, elem, x, got);
-    assert_memory_equal(got, want, n);
+    typedef void (*s2d_fn)(fv_shuffle_order, int, int, int, int, size_t, const void *, void *);
+    static const s2d_fn s2d[NV] = {fv_space_to_depth_scalar, fv_space_to_depth_avx2, fv_space_to_depth_avx512,
+                                   fv_space_to_depth_neon};
+    const size_t out = (size_t)c * block * block * (h / block) * (w / block) * elem;
+    for (int v = 0; v < NV; v++) {
+      memset(got, 0x5a, n);
+      s2d[v](order, block, c, h, w, elem, x, got);
+      if (memcmp(got, want, out)) print_error("space_to_depth %s: block %d, %d x %d x %d, elem %zu\n", vname[v], block, c, h, w, elem);
+      assert_memory_equal(got, want, out);
+    }
     /* depth to space of c * block^2 channels of h x w */
     const int dc = c * block * block;
     const size_t dn = (size_t)dc * h * w * elem;
