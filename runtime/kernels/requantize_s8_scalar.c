@@ -9,6 +9,6 @@ void fv_lut_s8_scalar(const int8_t table[256], const int8_t *x, int8_t *y, size_
 
 void fv_requantize_s8_scalar(const int8_t *x, size_t n, int32_t in_zp, fv_requant rq, int32_t out_zp, int8_t *y) {
   int8_t t[256];
-  for (int q = -128; q < 128; q++) t[q + 128] = fv_clamp_s8(out_zp + fv_requantize(q - in_zp, rq), -128, 127);
+  for (int q = -128; q < 128; q++) t[q + 128] = fv_requantize_s8_entry(q, in_zp, rq, out_zp);
   fv_lut_s8_scalar(t, x, y, n);
 }

@@ -65,6 +65,13 @@ void fv_space_to_depth_avx2(fv_shuffle_order order, int block, int c, int h, int
 void fv_space_to_depth_avx512(fv_shuffle_order order, int block, int c, int h, int w, size_t elem, const void *x, void *y);
 void fv_space_to_depth_neon(fv_shuffle_order order, int block, int c, int h, int w, size_t elem, const void *x, void *y);
 
+/* One entry of a requantization table: the reference's clamp(out_zp + requant(q - in_zp)).
+ * The table holds all 256 inputs, also those absent from the data; the sum wraps as
+ * two's complement instead of overflowing (only multipliers beyond 2^23 reach it). */
+static inline int8_t fv_requantize_s8_entry(int32_t q, int32_t in_zp, fv_requant rq, int32_t out_zp) {
+  return fv_clamp_s8((int32_t)((uint32_t)out_zp + (uint32_t)fv_requantize(q - in_zp, rq)), -128, 127);
+}
+
 /* Whether the binary kernels take op (POW stays with the reference). */
 static inline int fv_binary_f32_fast_op(fv_binary_op op) { return op != FV_BINARY_POW; }
 
