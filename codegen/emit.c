@@ -58,6 +58,7 @@ static const struct { unsigned family; const char *file; } family_files[] = {
     {K_SANITIZE, "runtime/kernels/sanitize_f32_ref.c"},
     {K_UK_BINARY, "runtime/kernels/unary_f32_ref.c"},  /* the scalar unary code's other operators */
     {K_UK_SHUFFLE, "runtime/kernels/shuffle_ref.c"},  /* element sizes the typed copies do not take */
+    {K_UK_QUANT, "runtime/kernels/quantize_ref.c"},  /* the scalar variant is the reference */
     /* each dispatcher references every variant of its type; each compiles to nothing off its ISA */
     {K_CONV_S8_FAST, "runtime/kernels/conv2d_s8.h"}, {K_CONV_S8_FAST, "runtime/kernels/conv2d_s8_pack.c"},
     {K_CONV_S8_FAST, "runtime/kernels/conv2d_s8_ref.c"}, {K_CONV_S8_FAST, "runtime/kernels/conv_geometry.h"},
