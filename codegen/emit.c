@@ -915,13 +915,15 @@ fv_status fv_emit(const fv_graph *g, const fv_mem_plan *plan, const fv_emit_opts
         "#define FV_LAYER_END(step) fv_profile_layer(step, fv_t0, fv_profile_now())\n"
         "#else\n#define FV_LAYER_BEGIN() ((void)0)\n#define FV_LAYER_END(step) ((void)0)\n#endif\n\n", c);
   /* the layer table, for profiles: name, operator, MACs per step */
-  fprintf(c, "const int fv_model_num_layers = %d;\nconst fv_model_layer fv_model_layers[%d] = {\n", plan->num_steps,
-          plan->num_steps ? plan->num_steps : 1);
+  /* two more entries: the model's edges, so that a profile accounts for the whole frame */
+  fprintf(c, "const int fv_model_num_layers = %d;\nconst fv_model_layer fv_model_layers[%d] = {\n", plan->num_steps + 2,
+          plan->num_steps + 2);
   for (int s2 = 0; s2 < plan->num_steps; s2++) {
     const fv_node *nd = &g->nodes[plan->steps[s2]];
     fprintf(c, "  {\"%s\", \"%s\", %lldLL},\n", nd->name, fv_op_name(nd->op), (long long)nd->macs);
   }
-  fputs("};\n\n", c);
+  fputs("  {\"(graph inputs)\", \"fovea.Input\", 0LL},  /* the copies into the arena, sanitised */\n"
+        "  {\"(graph outputs, state)\", \"fovea.Output\", 0LL},  /* the state carried, the outputs copied out */\n};\n\n", c);
   fputs("/* FV_THREADS > 1: convolutions split their output rows over a static pool\n"
         " * created by init; each worker has its own scratch.  FV_THREADS 1 needs no pthreads. */\n"
         "#if FV_THREADS > 1\n#include <pthread.h>\n"
@@ -1028,6 +1030,7 @@ fv_status fv_emit(const fv_graph *g, const fv_mem_plan *plan, const fv_emit_opts
   fputs("static int model_run(void *context, const float *const *inputs, float *const *outputs) {\n"
         "  model_context *ctx = context;\n  unsigned char *A = ctx->arena, *S = ctx->state;\n  (void)S;\n", c);
   int k = 0, nin = 0, nout = 0;
+  fputs("  {\n    FV_LAYER_BEGIN();\n", c);
   for (int i = 0; i < g->num_inputs; i++) {
     int t = g->inputs[i];
     if (is_state_io(g, t)) continue;
@@ -1043,10 +1046,11 @@ fv_status fv_emit(const fv_graph *g, const fv_mem_plan *plan, const fv_emit_opts
       goto done;
     }
     /* the sanitising rule of graph inputs, as the interpreter applies it */
-    fprintf(c, "  fv_sanitize_f32_ref(inputs[%d], %lld, (float *)(%s));  /* %s */\n", k++,
+    fprintf(c, "    fv_sanitize_f32_ref(inputs[%d], %lld, (float *)(%s));  /* %s */\n", k++,
             (long long)fv_tensor_count(&g->tensors[t]), expr, g->tensors[t].name);
     e.used |= K_SANITIZE;
   }
+  fprintf(c, "    FV_LAYER_END(%d);\n  }\n", plan->num_steps);
   size_t body_size;
   char *body_text = slurp(body, &body_size);
   if (!body_text) {
@@ -1055,13 +1059,14 @@ fv_status fv_emit(const fv_graph *g, const fv_mem_plan *plan, const fv_emit_opts
   }
   fwrite(body_text, 1, body_size, c);
   free(body_text);
+  fputs("\n  {\n    FV_LAYER_BEGIN();\n", c);
   for (int i = 0; i < g->num_states; i++) {
     int bo = plan->tensor_buf[g->states[i].output], bi = plan->tensor_buf[g->states[i].input];
     if (bo < 0 || bi < 0 || !plan->bufs[bo].state_copy) continue;
     char off_in[96], off_out[96];
     off_name(g, g->states[i].input, off_in, sizeof off_in);
     off_name(g, g->states[i].output, off_out, sizeof off_out);
-    fprintf(c, "\n  memcpy(S + %s, A + %s, %lld);  /* state for the next frame */\n", off_in, off_out, (long long)plan->bufs[bo].bytes);
+    fprintf(c, "    memcpy(S + %s, A + %s, %lld);  /* state for the next frame */\n", off_in, off_out, (long long)plan->bufs[bo].bytes);
   }
   k = 0;
   for (int i = 0; i < g->num_outputs; i++) {
@@ -1072,14 +1077,14 @@ fv_status fv_emit(const fv_graph *g, const fv_mem_plan *plan, const fv_emit_opts
     buf_expr(&e, t, expr, sizeof expr);
     const fv_tensor *ts = &g->tensors[t];
     if (ts->storage == FV_STORE_S8)
-      fprintf(c, "  fv_dequantize_s8_ref(%s, %lld, %s, %d, outputs[%d]);  /* %s */\n", expr, (long long)fv_tensor_count(ts),
+      fprintf(c, "    fv_dequantize_s8_ref(%s, %lld, %s, %d, outputs[%d]);  /* %s */\n", expr, (long long)fv_tensor_count(ts),
               float_lit(ts->q.scale, fb), ts->q.zero_point, k++, ts->name), e.used |= K_QUANTIZE;
     else if (ts->storage == FV_STORE_F16)
-      fprintf(c, "  fv_f16_to_f32_ref(%s, %lld, outputs[%d]);  /* %s */\n", expr, (long long)fv_tensor_count(ts), k++, ts->name),
+      fprintf(c, "    fv_f16_to_f32_ref(%s, %lld, outputs[%d]);  /* %s */\n", expr, (long long)fv_tensor_count(ts), k++, ts->name),
           e.used |= K_FP16;
-    else fprintf(c, "  memcpy(outputs[%d], %s, %lld);  /* %s */\n", k++, expr, (long long)fv_tensor_count(ts) * 4, ts->name);
+    else fprintf(c, "    memcpy(outputs[%d], %s, %lld);  /* %s */\n", k++, expr, (long long)fv_tensor_count(ts) * 4, ts->name);
   }
-  fputs("  return 0;\n}\n\n", c);
+  fprintf(c, "    FV_LAYER_END(%d);\n  }\n  return 0;\n}\n\n", plan->num_steps + 1);
   emit_io_table(c, g, "model_inputs", ins, nin);
   emit_io_table(c, g, "model_outputs", outs, nout);
   fprintf(c, "\nconst fv_model fv_compiled_model = {\n  \"%s\", \"%s\", %d, %d, model_inputs, model_outputs,\n"
