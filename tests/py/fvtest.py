@@ -31,7 +31,10 @@ def known_bug(reason):
 def main():
     passed = failed = 0
     names = []
+    only = [n for n in os.environ.get("FVTEST_ONLY", "").split(",") if n]  # FVTEST_ONLY=a,b: run just those
     for fn in _tests:
+        if only and fn.__name__ not in only:
+            continue
         print(f"[ RUN      ] {fn.__name__}", flush=True)
         try:
             fn()

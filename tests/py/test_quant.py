@@ -1002,7 +1002,9 @@ def mixed_precision_meets_its_budget():
     measured = psnr(np.concatenate(outs["mixed"]), np.concatenate(outs["fp32"]))
     print(f"  run --precision mixed on the calibration frames: {measured:.2f} dB (budget {budget:.2f})")
     assert measured >= budget - 0.01, (measured, budget)
-    r = fovea("run", zoo("rdae8"), "--precision", "mixed", "--qparams", calibrated("rdae8"), "--frames", pattern,
+    # one sequence: two would be refused first, for outputs that collide (frame names repeat)
+    one_seq = os.path.join(TMP, "denoise_calib", "seq_09001", "*.exr")
+    r = fovea("run", zoo("rdae8"), "--precision", "mixed", "--qparams", calibrated("rdae8"), "--frames", one_seq,
               "--out", os.path.join(TMP, "mixed_bad"))
     assert_clean_failure(r, calibrated("rdae8"))
 

@@ -682,8 +682,14 @@ def compile_leaves_no_mixed_directory_when_a_write_fails():
     Checked by compiling rdae16 over an existing rdae8 output with
     RLIMIT_FSIZE between the sizes of model.c and weights.c."""
     e = env()
-    report(run_case("compile", "rdae16 over rdae8, file size limit 60 KiB", ["weights.c"], "write|too large|failed",
-                    preexec=fsize_limit(FSIZE["compile"]), model=e["rdae16"], q=e["q16"]))
+    # the sizes of this tree's rdae16 output, so the limit stays between them as the emitter changes
+    sizes = os.path.join(TMP, "compile_sizes")
+    sh([FOVEA, *argv("compile", out=sizes, model=e["rdae16"], q=e["q16"])])
+    model_c, weights_c = (os.path.getsize(os.path.join(sizes, f)) for f in ("model.c", "weights.c"))
+    assert model_c + 4096 < weights_c, (model_c, weights_c)
+    limit = model_c + 4096
+    report(run_case("compile", f"rdae16 over rdae8, file size limit {limit} (model.c {model_c}, weights.c {weights_c})",
+                    ["weights.c"], "write|too large|failed", preexec=fsize_limit(limit), model=e["rdae16"], q=e["q16"]))
 
 
 @test
@@ -1106,8 +1112,10 @@ def valgrind_memcheck_generated_runner_and_fovea_run():
     probs += valgrind([runner, "--frames", os.path.join(frames, "*"), "--out", os.path.join(TMP, "vg_gen")],
                       "generated model_run", leaks="none")  # it frees nothing before exit: by design
     vg_out = os.path.join(ROOT, "build", "host-vg")
-    r = subprocess.run(["make", "-s", "-j2", f"OUT={vg_out}", f"BOARD_CFLAGS={VG_ENV['BOARD_CFLAGS']}",
-                        os.path.join(vg_out, "fovea")], cwd=ROOT, capture_output=True, text=True)
+    # SANITIZE= : under make test SANITIZE=1 the variable reaches this make too, and an ASan build cannot run under valgrind
+    r = subprocess.run(["make", "-s", "-j2", f"OUT={vg_out}", f"BOARD_CFLAGS={VG_ENV['BOARD_CFLAGS']}", "SANITIZE=",
+                        os.path.join(vg_out, "fovea")], cwd=ROOT, capture_output=True, text=True,
+                       env={k: v for k, v in os.environ.items() if k not in ("MAKEFLAGS", "MFLAGS", "SANITIZE")})
     if r.returncode:
         probs.append(f"cannot build build/host-vg/fovea: {r.stderr[-1500:]}")
     else:
