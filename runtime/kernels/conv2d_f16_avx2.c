@@ -31,7 +31,7 @@ typedef struct tile_args {
   const float *w;      /* [ksteps][nr] */
   const float *bias;   /* nr biases, 8 floats apart (the channel records) */
   uint16_t *y;         /* first pixel of the block's first channel */
-  size_t plane;        /* out_h * out_w */
+  size_t plane;        /* y's channel plane stride (L->y_plane) */
   int valid;           /* pixels to store */
   fv_activation act;
   int fused;           /* act is one of activate()'s; else fv_unary_f32 on the fp32 results */
@@ -138,7 +138,7 @@ static void repack(const fv_conv_layout *L, const fv_conv2d_params *g, const voi
     return;
   }
   const uint16_t *x = xv;
-  const size_t in_plane = (size_t)g->in_h * g->in_w;
+  const size_t in_plane = L->x_plane;
   int q_lo, q_hi;
   fv_conv_phase_range(g, L, 0, &q_lo, &q_hi);
   const int ix0 = q_lo - g->pad_left, n = q_hi - q_lo;
@@ -146,7 +146,7 @@ static void repack(const fv_conv_layout *L, const fv_conv2d_params *g, const voi
     uint8_t *plane = slot + (size_t)ic * L->plane_bytes;
     fv_conv_fill_edges(L, q_lo, q_hi, 0, plane);
     if (n <= 0) continue;
-    const uint16_t *r = x + ic * in_plane + (size_t)iy * g->in_w + ix0;
+    const uint16_t *r = x + ic * in_plane + (size_t)(iy - L->x_row0) * g->in_w + ix0;
     float *dst = (float *)(void *)plane + q_lo;
     int i = 0;
     for (; i + 8 <= n; i += 8) _mm256_storeu_ps(dst + i, _mm256_cvtph_ps(_mm_loadu_si128((const __m128i *)(const void *)(r + i))));
@@ -161,7 +161,7 @@ static void run(const fv_conv_layout *L, const fv_conv2d_params *g, const void *
   fv_conv_ring ring;
   fv_conv_ring_init(&ring, L, scratch);
   memset(ring.base, 0, L->slot_bytes);
-  const size_t plane = (size_t)g->out_h * g->out_w, block_stride = (size_t)L->ksteps * NR * 4;
+  const size_t plane = L->y_plane, block_stride = (size_t)L->ksteps * NR * 4;
   const int nvec = (g->out_w + 7) / 8;
   const int fused = g->act.op == FV_UNARY_IDENTITY || g->act.op == FV_UNARY_RELU ||
                     g->act.op == FV_UNARY_LEAKY_RELU || g->act.op == FV_UNARY_CLIP;
@@ -176,7 +176,7 @@ static void run(const fv_conv_layout *L, const fv_conv2d_params *g, const void *
         const int nr = g->out_c - b * NR < NR ? g->out_c - b * NR : NR;
         t.w = (const float *)(const void *)(wb + block_stride * b);
         t.bias = (const float *)(const void *)&ch[b * NR].bias;
-        t.y = y + plane * (b * NR) + (size_t)oy * g->out_w + ox0;
+        t.y = y + plane * (b * NR) + (size_t)(oy - L->y_row0) * g->out_w + ox0;
         tiles[nr - 1][mr - 1](&t);
       }
   }

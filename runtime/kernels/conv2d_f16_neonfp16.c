@@ -114,7 +114,7 @@ static void repack(const fv_conv_layout *L, const fv_conv2d_params *g, const voi
     return;
   }
   const uint16_t *x = xv;
-  const size_t in_plane = (size_t)g->in_h * g->in_w;
+  const size_t in_plane = L->x_plane;
   for (int ph = 0; ph < s; ph++) {
     int q_lo, q_hi;
     fv_conv_phase_range(g, L, ph, &q_lo, &q_hi);
@@ -123,7 +123,7 @@ static void repack(const fv_conv_layout *L, const fv_conv2d_params *g, const voi
       uint8_t *plane = slot + ((size_t)ph * L->groups + ic) * L->plane_bytes;
       fv_conv_fill_edges(L, q_lo, q_hi, 0, plane);
       if (n <= 0) continue;
-      const uint16_t *r = x + ic * in_plane + (size_t)iy * g->in_w + ix0;
+      const uint16_t *r = x + ic * in_plane + (size_t)(iy - L->x_row0) * g->in_w + ix0;
       float *dst = (float *)(void *)plane + q_lo;
       int i = 0;
       for (; i + 8 <= n && ix0 + s * (i + 8) <= g->in_w; i += 8) {
@@ -146,7 +146,7 @@ static void run(const fv_conv_layout *L, const fv_conv2d_params *g, const void *
   fv_conv_ring ring;
   fv_conv_ring_init(&ring, L, scratch);
   memset(ring.base, 0, L->slot_bytes);
-  const size_t plane = (size_t)g->out_h * g->out_w, block_stride = (size_t)L->ksteps * NR;
+  const size_t plane = L->y_plane, block_stride = (size_t)L->ksteps * NR;
   const int fused = g->act.op == FV_UNARY_IDENTITY || g->act.op == FV_UNARY_RELU ||
                     g->act.op == FV_UNARY_LEAKY_RELU || g->act.op == FV_UNARY_CLIP;
   uint16_t spill[TILE_NR * 8];
@@ -157,14 +157,14 @@ static void run(const fv_conv_layout *L, const fv_conv2d_params *g, const void *
       for (int ox0 = 0; ox0 < g->out_w; ox0 += 8) {
         const int n = g->out_w - ox0 < 8 ? g->out_w - ox0 : 8;
         const int b = c0 / NR, half = c0 % NR;
-        uint16_t *dst = y + plane * c0 + (size_t)oy * g->out_w + ox0;
+        uint16_t *dst = y + plane * c0 + (size_t)(oy - L->y_row0) * g->out_w + ox0;
         size_t dst_plane = plane;
         if (c0 + TILE_NR > g->out_c) dst = spill, dst_plane = 8;
         tile(ring.base + (size_t)ox0 * 4, ring.offs, L->ksteps, wb + block_stride * b + half, ch + c0, &g->act, fused,
              dst, dst_plane, n);
         if (dst == spill)
           for (int j = 0; c0 + j < g->out_c; j++)
-            memcpy(y + plane * (c0 + j) + (size_t)oy * g->out_w + ox0, spill + 8 * j, sizeof *y * (size_t)n);
+            memcpy(y + plane * (c0 + j) + (size_t)(oy - L->y_row0) * g->out_w + ox0, spill + 8 * j, sizeof *y * (size_t)n);
       }
     }
   }

@@ -30,7 +30,7 @@ typedef struct tile_args {
   const float *w;      /* [ksteps][nr] */
   const float *bias;   /* nr biases, 8 floats apart (the channel records) */
   float *y;            /* first pixel of the block's first channel */
-  size_t plane;        /* out_h * out_w */
+  size_t plane;        /* y's channel plane stride (L->y_plane) */
   int valid;           /* pixels to store */
   fv_activation act;
 } tile_args;
@@ -116,7 +116,7 @@ static void repack(const fv_conv_layout *L, const fv_conv2d_params *g, const voi
     return;
   }
   const float *x = xv;
-  const size_t in_plane = (size_t)g->in_h * g->in_w;
+  const size_t in_plane = L->x_plane;
   const __m512i even = _mm512_setr_epi32(0, 2, 4, 6, 8, 10, 12, 14, 16, 18, 20, 22, 24, 26, 28, 30);
   for (int ph = 0; ph < s; ph++) {
     int q_lo, q_hi;
@@ -126,7 +126,7 @@ static void repack(const fv_conv_layout *L, const fv_conv2d_params *g, const voi
       uint8_t *plane = slot + ((size_t)ph * L->groups + ic) * L->plane_bytes;
       fv_conv_fill_edges(L, q_lo, q_hi, 0, plane);
       if (n <= 0) continue;
-      const float *r = x + ic * in_plane + (size_t)iy * g->in_w + ix0;
+      const float *r = x + ic * in_plane + (size_t)(iy - L->x_row0) * g->in_w + ix0;
       float *dst = (float *)(void *)plane + q_lo;
       if (s == 1) {
         memcpy(dst, r, sizeof *dst * (size_t)n);
@@ -147,7 +147,7 @@ static void run(const fv_conv_layout *L, const fv_conv2d_params *g, const void *
   fv_conv_ring ring;
   fv_conv_ring_init(&ring, L, scratch);
   memset(ring.base, 0, L->slot_bytes);
-  const size_t plane = (size_t)g->out_h * g->out_w, block_stride = (size_t)L->ksteps * NR * 4;
+  const size_t plane = L->y_plane, block_stride = (size_t)L->ksteps * NR * 4;
   const int nvec = (g->out_w + 15) / 16, mr_tile = mr_of_nr[g->out_c < NR ? g->out_c : NR];
   const int fused = g->act.op == FV_UNARY_IDENTITY || g->act.op == FV_UNARY_RELU ||
                     g->act.op == FV_UNARY_LEAKY_RELU || g->act.op == FV_UNARY_CLIP;
@@ -164,12 +164,12 @@ static void run(const fv_conv_layout *L, const fv_conv2d_params *g, const void *
         const int nr = g->out_c - b * NR < NR ? g->out_c - b * NR : NR;
         t.w = (const float *)(const void *)(wb + block_stride * b);
         t.bias = (const float *)(const void *)&ch[b * NR].bias;
-        t.y = y + plane * (b * NR) + (size_t)oy * g->out_w + ox0;
+        t.y = y + plane * (b * NR) + (size_t)(oy - L->y_row0) * g->out_w + ox0;
         tiles[nr - 1][mr - 1](&t);
       }
     if (!fused)
       for (int oc = 0; oc < g->out_c; oc++) {
-        float *row = y + plane * oc + (size_t)oy * g->out_w;
+        float *row = y + plane * oc + (size_t)(oy - L->y_row0) * g->out_w;
         for (int ox = 0; ox < g->out_w; ox++) row[ox] = fv_unary_f32(g->act, row[ox]);
       }
   }

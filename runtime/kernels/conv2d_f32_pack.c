@@ -68,7 +68,7 @@ static float float_ref_pixel(const fv_conv_layout *L, const fv_conv2d_params *g,
       for (int kx = 0; kx < g->k_w; kx++) {
         const int ix = ox * g->stride_w - g->pad_left + kx * g->dil_w;
         if (ix < 0 || ix >= g->in_w) continue;
-        const size_t xi = ((size_t)ic * g->in_h + iy) * g->in_w + ix, wi = ((size_t)oc * g->in_c + ic) * taps + ky * g->k_w + kx;
+        const size_t xi = ic * L->x_plane + (size_t)(iy - L->x_row0) * g->in_w + ix, wi = ((size_t)oc * g->in_c + ic) * taps + ky * g->k_w + kx;
         float xv, wv;
         if (L->dt == FV_DT_F32) {
           xv = ((const float *)x)[xi];
@@ -118,15 +118,21 @@ size_t fv_conv2d_f32_scratch_size(fv_conv_isa isa, const fv_conv2d_params *g, in
 
 int fv_conv2d_f32_run(fv_conv_isa isa, const fv_conv2d_params *g, const void *packed, const float *x, float *y,
                       int oy_begin, int oy_end, void *scratch) {
+  return fv_conv2d_f32_run_view(isa, g, packed, x, (fv_rows_view){0, g->in_h}, y, (fv_rows_view){0, g->out_h}, oy_begin,
+                                oy_end, scratch);
+}
+
+int fv_conv2d_f32_run_view(fv_conv_isa isa, const fv_conv2d_params *g, const void *packed, const float *x,
+                           fv_rows_view xv, float *y, fv_rows_view yv, int oy_begin, int oy_end, void *scratch) {
   fv_conv_layout L;
   if (fv_conv_layout_init(&L, isa, FV_DT_F32, g) || !fv_conv_packed_matches(packed, isa, FV_DT_F32, g) ||
-      !rows_ok(oy_begin, oy_end, g->out_h) || !f32_cpu_isa(isa))
+      !rows_ok(oy_begin, oy_end, g->out_h) || !f32_cpu_isa(isa) || fv_conv_layout_views(&L, g, xv, yv, oy_begin, oy_end))
     return -1;
   if (isa == FV_ISA_REF) {
     for (int oc = 0; oc < g->out_c; oc++)
       for (int oy = oy_begin; oy < oy_end; oy++)
         for (int ox = 0; ox < g->out_w; ox++)
-          y[((size_t)oc * g->out_h + oy) * g->out_w + ox] = float_ref_pixel(&L, g, packed, x, oc, oy, ox);
+          y[oc * L.y_plane + (size_t)(oy - L.y_row0) * g->out_w + ox] = float_ref_pixel(&L, g, packed, x, oc, oy, ox);
     return 0;
   }
   fv_conv2d_f32_run_fn f = isa == FV_ISA_AVX512F ? fv_conv2d_f32_avx512_kernel() : fv_conv2d_f32_neon_kernel();
@@ -172,15 +178,21 @@ size_t fv_conv2d_f16_scratch_size(fv_conv_isa isa, const fv_conv2d_params *g, in
 
 int fv_conv2d_f16_run(fv_conv_isa isa, const fv_conv2d_params *g, const void *packed, const uint16_t *x,
                       uint16_t *y, int oy_begin, int oy_end, void *scratch) {
+  return fv_conv2d_f16_run_view(isa, g, packed, x, (fv_rows_view){0, g->in_h}, y, (fv_rows_view){0, g->out_h}, oy_begin,
+                                oy_end, scratch);
+}
+
+int fv_conv2d_f16_run_view(fv_conv_isa isa, const fv_conv2d_params *g, const void *packed, const uint16_t *x,
+                           fv_rows_view xv, uint16_t *y, fv_rows_view yv, int oy_begin, int oy_end, void *scratch) {
   fv_conv_layout L;
   if (fv_conv_layout_init(&L, isa, FV_DT_F16, g) || !fv_conv_packed_matches(packed, isa, FV_DT_F16, g) ||
-      !rows_ok(oy_begin, oy_end, g->out_h) || !f16_cpu_isa(isa))
+      !rows_ok(oy_begin, oy_end, g->out_h) || !f16_cpu_isa(isa) || fv_conv_layout_views(&L, g, xv, yv, oy_begin, oy_end))
     return -1;
   if (isa == FV_ISA_REF) {
     for (int oc = 0; oc < g->out_c; oc++)
       for (int oy = oy_begin; oy < oy_end; oy++)
         for (int ox = 0; ox < g->out_w; ox++)
-          y[((size_t)oc * g->out_h + oy) * g->out_w + ox] = fv_f16_narrow(float_ref_pixel(&L, g, packed, x, oc, oy, ox));
+          y[oc * L.y_plane + (size_t)(oy - L.y_row0) * g->out_w + ox] = fv_f16_narrow(float_ref_pixel(&L, g, packed, x, oc, oy, ox));
     return 0;
   }
   if (oy_begin < oy_end) f16_kernel(isa)(&L, g, packed, x, y, oy_begin, oy_end, scratch);

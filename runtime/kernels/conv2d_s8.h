@@ -43,6 +43,15 @@ typedef enum fv_conv_isa {
 
 const char *fv_conv_isa_name(fv_conv_isa isa);
 
+/* Rows of a tensor that a buffer holds: rows [row0, row0 + rows) of every
+ * channel plane, the planes rows x width elements apart.  A whole tensor is
+ * {0, height}; a band buffer of a fused chain holds a few rows
+ * (docs/memory-planning.md).  Padding still follows the tensor's full height:
+ * a view changes where rows are, never what is computed. */
+typedef struct fv_rows_view {
+  int row0, rows;
+} fv_rows_view;
+
 /* --- int8 -------------------------------------------------------------------- */
 
 /* 0 if p is within what every variant handles exactly: K = in_c*k_h*k_w <=
@@ -75,6 +84,11 @@ size_t fv_conv2d_s8_scratch_size(fv_conv_isa isa, const fv_conv2d_params *g, int
  * or packed does not match p (nothing written). */
 int fv_conv2d_s8_run(fv_conv_isa isa, const fv_conv2d_s8_params *p, const void *packed, const int8_t *x,
                      int8_t *y, int oy_begin, int oy_end, void *scratch);
+/* The same over views: x holds the input rows that output rows [oy_begin,
+ * oy_end) read (those inside the tensor), y holds rows [oy_begin, oy_end).
+ * Returns -1 (nothing written) if a view misses a row the call touches. */
+int fv_conv2d_s8_run_view(fv_conv_isa isa, const fv_conv2d_s8_params *p, const void *packed, const int8_t *x,
+                          fv_rows_view xv, int8_t *y, fv_rows_view yv, int oy_begin, int oy_end, void *scratch);
 
 /* --- f32 --------------------------------------------------------------------- */
 /* Same three steps; g->act is applied.  The AVX512F and AArch64 NEON kernels
@@ -91,6 +105,8 @@ int fv_conv2d_f32_pack(fv_conv_isa isa, const fv_conv2d_params *g, const float *
 size_t fv_conv2d_f32_scratch_size(fv_conv_isa isa, const fv_conv2d_params *g, int rows);
 int fv_conv2d_f32_run(fv_conv_isa isa, const fv_conv2d_params *g, const void *packed, const float *x, float *y,
                       int oy_begin, int oy_end, void *scratch);
+int fv_conv2d_f32_run_view(fv_conv_isa isa, const fv_conv2d_params *g, const void *packed, const float *x,
+                           fv_rows_view xv, float *y, fv_rows_view yv, int oy_begin, int oy_end, void *scratch);
 
 /* --- f16 (docs/numerics.md, mode fp16) --------------------------------------- */
 /* x, w, bias and y are IEEE binary16 bit patterns.  Products of binary16 values
@@ -106,6 +122,8 @@ int fv_conv2d_f16_pack(fv_conv_isa isa, const fv_conv2d_params *g, const uint16_
 size_t fv_conv2d_f16_scratch_size(fv_conv_isa isa, const fv_conv2d_params *g, int rows);
 int fv_conv2d_f16_run(fv_conv_isa isa, const fv_conv2d_params *g, const void *packed, const uint16_t *x,
                       uint16_t *y, int oy_begin, int oy_end, void *scratch);
+int fv_conv2d_f16_run_view(fv_conv_isa isa, const fv_conv2d_params *g, const void *packed, const uint16_t *x,
+                           fv_rows_view xv, uint16_t *y, fv_rows_view yv, int oy_begin, int oy_end, void *scratch);
 
 /* ============================================================================
  * Internal: shared by conv2d_s8_pack.c and the per-isa files.
@@ -138,6 +156,10 @@ typedef struct fv_conv_layout {
   size_t plane_bytes, slot_bytes;
   size_t chan_off, w_off, packed_bytes;              /* blob */
   size_t offs_off, pad_off, ring_off, scratch_bytes; /* scratch */
+  /* where x and y are in memory (fv_rows_view): row r of channel c of x is at
+   * x + c * x_plane + (r - x_row0) * in_w; whole tensors by default */
+  int x_row0, y_row0;
+  size_t x_plane, y_plane;
 } fv_conv_layout;
 
 #define FV_CONV_MAGIC 0x4b56464du  /* "MFVK" */
@@ -160,6 +182,11 @@ static inline size_t fv_conv_align_up(size_t v, size_t a) { return (v + a - 1) /
 
 /* Fills *L; returns 0, or -1 if isa has no kernel for dt. */
 int fv_conv_layout_init(fv_conv_layout *L, fv_conv_isa isa, fv_conv_dtype dt, const fv_conv2d_params *g);
+
+/* Points L at views xv and yv of a call computing output rows [oy0, oy1);
+ * returns -1 if they miss a row the call reads or writes. */
+int fv_conv_layout_views(fv_conv_layout *L, const fv_conv2d_params *g, fv_rows_view xv, fv_rows_view yv, int oy0,
+                         int oy1);
 
 /* Checks that packed was made for this isa, dtype and geometry. */
 int fv_conv_packed_matches(const void *packed, fv_conv_isa isa, fv_conv_dtype dt, const fv_conv2d_params *g);

@@ -50,7 +50,7 @@ typedef struct tile_args {
   const int32_t *w;        /* [ksteps][nr] int16 pairs */
   const fv_conv_chan *ch;  /* nr records */
   int8_t *y;               /* first pixel of the block's first channel */
-  size_t plane;            /* out_h * out_w */
+  size_t plane;            /* y's channel plane stride (L->y_plane) */
   int valid;               /* pixels to store */
   int leaky;
   int32_t out_zp, out_min, out_max;
@@ -154,7 +154,7 @@ static void repack(const fv_conv_layout *L, const fv_conv2d_params *g, const voi
     return;
   }
   const int8_t *x = xv;
-  const size_t in_plane = (size_t)g->in_h * g->in_w;
+  const size_t in_plane = L->x_plane;
   const __m256i zp = _mm256_set1_epi16((short)in_zp);
   for (int ph = 0; ph < s; ph++) {
     int q_lo, q_hi;
@@ -164,7 +164,7 @@ static void repack(const fv_conv_layout *L, const fv_conv2d_params *g, const voi
       uint8_t *plane = slot + ((size_t)ph * L->groups + grp) * L->plane_bytes;
       fv_conv_fill_edges(L, q_lo, q_hi, 0, plane);
       if (q_hi <= q_lo) continue;
-      const int8_t *r0 = x + (size_t)(2 * grp) * in_plane + (size_t)iy * g->in_w + ix0;
+      const int8_t *r0 = x + (size_t)(2 * grp) * in_plane + (size_t)(iy - L->x_row0) * g->in_w + ix0;
       const int8_t *r1 = 2 * grp + 1 < g->in_c ? r0 + in_plane : NULL;
       int16_t *dst = (int16_t *)(void *)(plane + (size_t)q_lo * 4);
       const int n = q_hi - q_lo;
@@ -192,7 +192,7 @@ static void run(const fv_conv_layout *L, const fv_conv2d_s8_params *p, const voi
   fv_conv_ring ring;
   fv_conv_ring_init(&ring, L, scratch);
   memset(ring.base, 0, L->slot_bytes);
-  const size_t plane = (size_t)g->out_h * g->out_w, block_stride = (size_t)L->ksteps * NR * 4;
+  const size_t plane = L->y_plane, block_stride = (size_t)L->ksteps * NR * 4;
   const int nvec = (g->out_w + 7) / 8, mr_tile = mr_of_nr[g->out_c < NR ? g->out_c : NR];
   tile_args t = {.offs = ring.offs, .ksteps = L->ksteps, .plane = plane, .leaky = h->leaky,
                  .out_zp = h->out_zp, .out_min = h->out_min, .out_max = h->out_max};
@@ -206,7 +206,7 @@ static void run(const fv_conv_layout *L, const fv_conv2d_s8_params *p, const voi
         const int nr = g->out_c - b * NR < NR ? g->out_c - b * NR : NR;
         t.w = (const int32_t *)(const void *)(wb + block_stride * b);
         t.ch = ch + b * NR;
-        t.y = y + plane * (b * NR) + (size_t)oy * g->out_w + ox0;
+        t.y = y + plane * (b * NR) + (size_t)(oy - L->y_row0) * g->out_w + ox0;
         tiles[nr - 1][mr - 1](&t);
       }
     }

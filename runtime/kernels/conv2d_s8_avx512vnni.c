@@ -58,7 +58,7 @@ typedef struct tile_args {
   const int32_t *w;        /* [ksteps][nr] groups of 4 weights */
   const fv_conv_chan *ch;  /* nr records */
   int8_t *y;               /* first pixel of the block's first channel */
-  size_t plane;            /* out_h * out_w */
+  size_t plane;            /* y's channel plane stride (L->y_plane) */
   int valid;               /* pixels to store */
   int leaky;
   int32_t out_zp, out_min, out_max;
@@ -161,7 +161,7 @@ static void repack(const fv_conv_layout *L, const fv_conv2d_params *g, const voi
     return;
   }
   const int8_t *x = xv;
-  const size_t in_plane = (size_t)g->in_h * g->in_w;
+  const size_t in_plane = L->x_plane;
   const uint8_t pad = (uint8_t)(in_zp + 128);
   const __m128i padv = _mm_set1_epi8((char)in_zp), flip = _mm_set1_epi8((char)0x80);
   for (int ph = 0; ph < s; ph++) {
@@ -175,7 +175,7 @@ static void repack(const fv_conv_layout *L, const fv_conv2d_params *g, const voi
       const int8_t *rows[4];
       for (int e = 0; e < 4; e++) {
         const int ic = grp * 4 + e;
-        rows[e] = ic < g->in_c ? x + ic * in_plane + (size_t)iy * g->in_w + ix0 : NULL;
+        rows[e] = ic < g->in_c ? x + ic * in_plane + (size_t)(iy - L->x_row0) * g->in_w + ix0 : NULL;
       }
       uint8_t *dst = plane + (size_t)q_lo * 4;
       const int n = q_hi - q_lo;
@@ -209,7 +209,7 @@ static void run(const fv_conv_layout *L, const fv_conv2d_s8_params *p, const voi
   fv_conv_ring ring;
   fv_conv_ring_init(&ring, L, scratch);
   memset(ring.base, h->in_zp + 128, L->slot_bytes);
-  const size_t plane = (size_t)g->out_h * g->out_w, block_stride = (size_t)L->ksteps * NR * 4;
+  const size_t plane = L->y_plane, block_stride = (size_t)L->ksteps * NR * 4;
   const int nvec = (g->out_w + 15) / 16, mr_tile = mr_of_nr[g->out_c < NR ? g->out_c : NR];
   tile_args t = {.offs = ring.offs, .ksteps = L->ksteps, .plane = plane, .leaky = h->leaky,
                  .out_zp = h->out_zp, .out_min = h->out_min, .out_max = h->out_max};
@@ -232,7 +232,7 @@ static void run(const fv_conv_layout *L, const fv_conv2d_s8_params *p, const voi
           const int mr = c1 - v0 < mr_tile ? c1 - v0 : mr_tile, ox0 = 16 * v0;
           t.x = ring.base + (size_t)ox0 * 4;
           t.valid = g->out_w - ox0;
-          t.y = y + plane * (b * NR) + (size_t)oy * g->out_w + ox0;
+          t.y = y + plane * (b * NR) + (size_t)(oy - L->y_row0) * g->out_w + ox0;
           tiles[nr - 1][mr - 1](&t);
         }
       }

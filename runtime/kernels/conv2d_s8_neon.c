@@ -114,7 +114,7 @@ static void repack(const fv_conv_layout *L, const fv_conv2d_params *g, const voi
     return;
   }
   const int8_t *x = xv;
-  const size_t in_plane = (size_t)g->in_h * g->in_w;
+  const size_t in_plane = L->x_plane;
   const int16x8_t zp = vdupq_n_s16((int16_t)in_zp);
   for (int ph = 0; ph < s; ph++) {
     int q_lo, q_hi;
@@ -124,7 +124,7 @@ static void repack(const fv_conv_layout *L, const fv_conv2d_params *g, const voi
       uint8_t *plane = slot + ((size_t)ph * L->groups + ic) * L->plane_bytes;
       fv_conv_fill_edges(L, q_lo, q_hi, 0, plane);
       if (n <= 0) continue;
-      const int8_t *r = x + ic * in_plane + (size_t)iy * g->in_w + ix0;
+      const int8_t *r = x + ic * in_plane + (size_t)(iy - L->x_row0) * g->in_w + ix0;
       int16_t *dst = (int16_t *)(void *)plane + q_lo;
       int i = 0;
       for (; i + 16 <= n && ix0 + s * (i + 16) <= g->in_w; i += 16) {
@@ -146,7 +146,7 @@ static void run(const fv_conv_layout *L, const fv_conv2d_s8_params *p, const voi
   fv_conv_ring ring;
   fv_conv_ring_init(&ring, L, scratch);
   memset(ring.base, 0, L->slot_bytes);
-  const size_t plane = (size_t)g->out_h * g->out_w, block_stride = (size_t)L->ksteps * NR;
+  const size_t plane = L->y_plane, block_stride = (size_t)L->ksteps * NR;
   const out_ctx o = {h->leaky, vdupq_n_s32(h->out_zp), vdupq_n_s32(h->out_min), vdupq_n_s32(h->out_max)};
   int8_t spill[TILE_NR * 8];  /* stores of padded channels land here */
   for (int oy = oy0; oy < oy1; oy++) {
@@ -156,7 +156,7 @@ static void run(const fv_conv_layout *L, const fv_conv2d_s8_params *p, const voi
       for (int ox0 = 0; ox0 < g->out_w; ox0 += 8) {
         const int n = g->out_w - ox0;
         const int b = c0 / NR, half = c0 % NR;
-        int8_t *dst = y + plane * c0 + (size_t)oy * g->out_w + ox0;
+        int8_t *dst = y + plane * c0 + (size_t)(oy - L->y_row0) * g->out_w + ox0;
         size_t dst_plane = plane;
         if (c0 + TILE_NR > g->out_c) {  /* partial tile: compute into spill, copy the real channels */
           dst = spill, dst_plane = 8;
@@ -165,7 +165,7 @@ static void run(const fv_conv_layout *L, const fv_conv2d_s8_params *p, const voi
              dst_plane, n < 8 ? n : 8);
         if (dst == spill)
           for (int j = 0; c0 + j < g->out_c; j++)
-            memcpy(y + plane * (c0 + j) + (size_t)oy * g->out_w + ox0, spill + 8 * j, (size_t)(n < 8 ? n : 8));
+            memcpy(y + plane * (c0 + j) + (size_t)(oy - L->y_row0) * g->out_w + ox0, spill + 8 * j, (size_t)(n < 8 ? n : 8));
       }
     }
   }

@@ -113,7 +113,7 @@ static void repack(const fv_conv_layout *L, const fv_conv2d_params *g, const voi
     return;
   }
   const int8_t *x = xv;
-  const size_t in_plane = (size_t)g->in_h * g->in_w;
+  const size_t in_plane = L->x_plane;
   const int8x16_t padv = vdupq_n_s8((int8_t)in_zp);
   for (int ph = 0; ph < s; ph++) {
     int q_lo, q_hi;
@@ -126,7 +126,7 @@ static void repack(const fv_conv_layout *L, const fv_conv2d_params *g, const voi
       const int8_t *rows[4];
       for (int e = 0; e < 4; e++) {
         const int ic = grp * 4 + e;
-        rows[e] = ic < g->in_c ? x + ic * in_plane + (size_t)iy * g->in_w + ix0 : NULL;
+        rows[e] = ic < g->in_c ? x + ic * in_plane + (size_t)(iy - L->x_row0) * g->in_w + ix0 : NULL;
       }
       int8_t *dst = (int8_t *)plane + (size_t)q_lo * 4;
       int i = 0;
@@ -151,7 +151,7 @@ static void run(const fv_conv_layout *L, const fv_conv2d_s8_params *p, const voi
   fv_conv_ring ring;
   fv_conv_ring_init(&ring, L, scratch);
   memset(ring.base, (uint8_t)h->in_zp, L->slot_bytes);
-  const size_t plane = (size_t)g->out_h * g->out_w, block_stride = (size_t)L->ksteps * NR * 4;
+  const size_t plane = L->y_plane, block_stride = (size_t)L->ksteps * NR * 4;
   const out_ctx o = {h->leaky, vdupq_n_s32(h->out_zp), vdupq_n_s32(h->out_min), vdupq_n_s32(h->out_max)};
   int8_t spill[TILE_NR * 8];  /* stores of padded channels land here */
   for (int oy = oy0; oy < oy1; oy++) {
@@ -161,14 +161,14 @@ static void run(const fv_conv_layout *L, const fv_conv2d_s8_params *p, const voi
       for (int ox0 = 0; ox0 < g->out_w; ox0 += 8) {
         const int n = g->out_w - ox0 < 8 ? g->out_w - ox0 : 8;
         const int b = c0 / NR, half = c0 % NR;
-        int8_t *dst = y + plane * c0 + (size_t)oy * g->out_w + ox0;
+        int8_t *dst = y + plane * c0 + (size_t)(oy - L->y_row0) * g->out_w + ox0;
         size_t dst_plane = plane;
         if (c0 + TILE_NR > g->out_c) dst = spill, dst_plane = 8;
         tile(ring.base + (size_t)ox0 * 4, ring.offs, L->ksteps, wb + block_stride * b + 4 * half, ch + c0, &o, dst,
              dst_plane, n);
         if (dst == spill)
           for (int j = 0; c0 + j < g->out_c; j++)
-            memcpy(y + plane * (c0 + j) + (size_t)oy * g->out_w + ox0, spill + 8 * j, (size_t)n);
+            memcpy(y + plane * (c0 + j) + (size_t)(oy - L->y_row0) * g->out_w + ox0, spill + 8 * j, (size_t)n);
       }
     }
   }

@@ -82,6 +82,20 @@ int fv_conv_layout_init(fv_conv_layout *L, fv_conv_isa isa, fv_conv_dtype dt, co
     L->ring_off = L->pad_off + L->slot_bytes;
     L->scratch_bytes = L->ring_off + L->slot_bytes * L->slots + FV_CONV_ALIGN;
   }
+  L->x_plane = (size_t)g->in_h * g->in_w, L->y_plane = (size_t)g->out_h * g->out_w;
+  return 0;
+}
+
+int fv_conv_layout_views(fv_conv_layout *L, const fv_conv2d_params *g, fv_rows_view xv, fv_rows_view yv, int oy0,
+                         int oy1) {
+  if (oy0 < oy1) {
+    int lo = oy0 * g->stride_h - g->pad_top, hi = (oy1 - 1) * g->stride_h - g->pad_top + (g->k_h - 1) * g->dil_h + 1;
+    if (lo < 0) lo = 0;
+    if (hi > g->in_h) hi = g->in_h;
+    if (yv.row0 > oy0 || yv.row0 + yv.rows < oy1 || (lo < hi && (xv.row0 > lo || xv.row0 + xv.rows < hi))) return -1;
+  }
+  L->x_row0 = xv.row0, L->y_row0 = yv.row0;
+  L->x_plane = (size_t)xv.rows * g->in_w, L->y_plane = (size_t)yv.rows * g->out_w;
   return 0;
 }
 
@@ -230,7 +244,7 @@ void fv_conv_fill_edges(const fv_conv_layout *L, int q_lo, int q_hi, uint8_t pad
 void fv_conv_repack_generic(const fv_conv_layout *L, const fv_conv2d_params *g, const void *x, int iy,
                             int32_t in_zp, uint8_t *slot) {
   const uint8_t pad = fv_conv_pad_byte(L, in_zp);
-  const size_t in_plane = (size_t)g->in_h * g->in_w;
+  const size_t in_plane = L->x_plane;
   for (int ph = 0; ph < L->phases; ph++) {
     int q_lo, q_hi;
     fv_conv_phase_range(g, L, ph, &q_lo, &q_hi);
@@ -245,7 +259,7 @@ void fv_conv_repack_generic(const fv_conv_layout *L, const fv_conv2d_params *g, 
             memset(dst, pad, (size_t)L->elem);
             continue;
           }
-          const size_t src = ic * in_plane + (size_t)iy * g->in_w + (size_t)q * L->phases + ph - g->pad_left;
+          const size_t src = ic * in_plane + (size_t)(iy - L->x_row0) * g->in_w + (size_t)q * L->phases + ph - g->pad_left;
           if (L->dt == FV_DT_S8) {
             const int8_t v = ((const int8_t *)x)[src];
             if (L->elem == 1) {
@@ -283,18 +297,19 @@ static void s8_run_ref(const fv_conv_layout *L, const fv_conv2d_s8_params *p, co
         int32_t acc = ch[oc].bias;
         for (int ic = 0; ic < g->in_c; ic++) {
           const int8_t *wk = w + ((size_t)oc * g->in_c + ic) * taps;
-          const int8_t *xc = x + (size_t)ic * g->in_h * g->in_w;
+          const int8_t *xc = x + (size_t)ic * L->x_plane;
           for (int ky = 0; ky < g->k_h; ky++) {
             const int iy = oy * g->stride_h - g->pad_top + ky * g->dil_h;
             if (iy < 0 || iy >= g->in_h) continue;
             for (int kx = 0; kx < g->k_w; kx++) {
               const int ix = ox * g->stride_w - g->pad_left + kx * g->dil_w;
-              if (ix >= 0 && ix < g->in_w) acc += wk[ky * g->k_w + kx] * ((int32_t)xc[(size_t)iy * g->in_w + ix] - h->in_zp);
+              if (ix >= 0 && ix < g->in_w) acc += wk[ky * g->k_w + kx] * ((int32_t)xc[(size_t)(iy - L->x_row0) * g->in_w + ix] - h->in_zp);
             }
           }
         }
         const fv_requant rq = acc >= 0 ? (fv_requant){ch[oc].m_pos, ch[oc].n_pos} : (fv_requant){ch[oc].m_neg, ch[oc].n_neg};
-        y[((size_t)oc * g->out_h + oy) * g->out_w + ox] = fv_clamp_s8(h->out_zp + fv_requantize(acc, rq), h->out_min, h->out_max);
+        y[(size_t)oc * L->y_plane + (size_t)(oy - L->y_row0) * g->out_w + ox] =
+            fv_clamp_s8(h->out_zp + fv_requantize(acc, rq), h->out_min, h->out_max);
       }
 }
 
@@ -344,9 +359,15 @@ static int rows_ok(int oy0, int oy1, int out_h) { return oy0 >= 0 && oy0 <= oy1 
 
 int fv_conv2d_s8_run(fv_conv_isa isa, const fv_conv2d_s8_params *p, const void *packed, const int8_t *x,
                      int8_t *y, int oy_begin, int oy_end, void *scratch) {
+  return fv_conv2d_s8_run_view(isa, p, packed, x, (fv_rows_view){0, p->geom.in_h}, y, (fv_rows_view){0, p->geom.out_h},
+                               oy_begin, oy_end, scratch);
+}
+
+int fv_conv2d_s8_run_view(fv_conv_isa isa, const fv_conv2d_s8_params *p, const void *packed, const int8_t *x,
+                          fv_rows_view xv, int8_t *y, fv_rows_view yv, int oy_begin, int oy_end, void *scratch) {
   fv_conv_layout L;
   if (fv_conv_layout_init(&L, isa, FV_DT_S8, &p->geom) || !fv_conv_packed_matches(packed, isa, FV_DT_S8, &p->geom) ||
-      !rows_ok(oy_begin, oy_end, p->geom.out_h))
+      !rows_ok(oy_begin, oy_end, p->geom.out_h) || fv_conv_layout_views(&L, &p->geom, xv, yv, oy_begin, oy_end))
     return -1;
   if (oy_begin == oy_end) return 0;
   if (isa == FV_ISA_REF) {

@@ -90,6 +90,62 @@ static int make_bands(int out_h, int bands[4]) {
 
 static int ilog2_ceil(double v) { return v <= 1.0 ? 0 : (int)ceil(log2(v)); }
 
+/* --- views: bands computed from copies of just their rows -------------------- */
+
+typedef struct view_call {
+  int dt;  /* 0 s8, 1 f32, 2 f16 */
+  fv_conv_isa isa;
+  const fv_conv2d_s8_params *p8;
+  const fv_conv2d_params *g;
+  const void *packed;
+  void *scratch;
+} view_call;
+
+static int run_view(const view_call *v, const void *x, fv_rows_view xv, void *y, fv_rows_view yv, int oy0, int oy1) {
+  if (v->dt == 0) return fv_conv2d_s8_run_view(v->isa, v->p8, v->packed, x, xv, y, yv, oy0, oy1, v->scratch);
+  if (v->dt == 1) return fv_conv2d_f32_run_view(v->isa, v->g, v->packed, x, xv, y, yv, oy0, oy1, v->scratch);
+  return fv_conv2d_f16_run_view(v->isa, v->g, v->packed, x, xv, y, yv, oy0, oy1, v->scratch);
+}
+
+/* Each of a few random bands of output rows, computed from a buffer holding
+ * only the input rows it reads (plus a row of garbage either side) into one
+ * holding only its output rows, must equal `whole` (the same isa run on whole
+ * tensors) bit for bit; views one row short must be refused.  Returns 1 on a
+ * difference. */
+static int check_views(const view_call *v, size_t elem, const void *x, const void *whole) {
+  const fv_conv2d_params *g = v->g;
+  int bands[4];
+  const int nb = make_bands(g->out_h, bands);
+  const size_t in_row = (size_t)g->in_w * elem, out_row = (size_t)g->out_w * elem;
+  int bad = 0;
+  for (int b = 0; b < nb && !bad; b++) {
+    const int oy0 = bands[b], oy1 = bands[b + 1];
+    int lo = oy0 * g->stride_h - g->pad_top, hi = (oy1 - 1) * g->stride_h - g->pad_top + (g->k_h - 1) * g->dil_h + 1;
+    lo = lo < 0 ? 0 : lo > g->in_h ? g->in_h : lo, hi = hi > g->in_h ? g->in_h : hi < lo ? lo : hi;
+    const fv_rows_view xv = {lo - 1, hi - lo + 2}, yv = {oy0 - 1, oy1 - oy0 + 2};
+    unsigned char *xb = xmalloc((size_t)g->in_c * xv.rows * in_row), *yb = xmalloc((size_t)g->out_c * yv.rows * out_row);
+    memset(xb, 0x6b, (size_t)g->in_c * xv.rows * in_row);
+    for (int c = 0; c < g->in_c; c++)
+      for (int r = lo; r < hi; r++)
+        memcpy(xb + ((size_t)c * xv.rows + (r - xv.row0)) * in_row, (const unsigned char *)x + ((size_t)c * g->in_h + r) * in_row, in_row);
+    memset(v->scratch, 0xa5, 64);
+    if (lo < hi) {  /* a view that misses the first or last row read is refused */
+      const fv_rows_view short_top = {lo + 1, hi - lo}, short_bottom = {lo - 1, hi - lo};
+      bad |= run_view(v, xb, short_top, yb, yv, oy0, oy1) != -1 || run_view(v, xb, short_bottom, yb, yv, oy0, oy1) != -1;
+    }
+    bad |= run_view(v, xb, xv, yb, (fv_rows_view){oy0 + 1, oy1 - oy0}, oy0, oy1) != -1;
+    bad |= run_view(v, xb, xv, yb, yv, oy0, oy1) != 0;
+    for (int c = 0; c < g->out_c && !bad; c++)
+      for (int r = oy0; r < oy1 && !bad; r++)
+        bad |= memcmp(yb + ((size_t)c * yv.rows + (r - yv.row0)) * out_row,
+                      (const unsigned char *)whole + ((size_t)c * g->out_h + r) * out_row, out_row) != 0;
+    if (bad) fprintf(stderr, "conv %s dt %d: band [%d, %d) through views differs from the whole-tensor run\n",
+                     fv_conv_isa_name(v->isa), v->dt, oy0, oy1);
+    free(xb), free(yb);
+  }
+  return bad;
+}
+
 /* --- the int8 tester ------------------------------------------------------------- */
 
 static size_t tested_s8[FV_CONV_ISA_COUNT];
@@ -169,6 +225,8 @@ static int check_s8(const conv_case *c, int mode) {
               first / plane, first % plane / g->out_w, first % g->out_w, y[first], want[first]);
       failures++;
     }
+    const view_call vc = {0, isa, &p, g, packed, scratch};
+    failures += check_views(&vc, 1, x, y);
     tested_s8[isa]++;
     free(packed), free(scratch);
   }
@@ -368,6 +426,8 @@ static int check_f32(const conv_case *c, fv_activation act) {
               y[first], want[first]);
       failures++;
     }
+    const view_call vc = {1, isa, NULL, &g, packed, scratch};
+    failures += check_views(&vc, 4, x, y);
     tested_float[isa]++;
     free(packed), free(scratch);
   }
@@ -417,6 +477,8 @@ static int check_f16(const conv_case *c, fv_activation act, float scale) {
               yh[first], wanth[first]);
       failures++;
     }
+    const view_call vc = {2, isa, NULL, &g, packed, scratch};
+    failures += check_views(&vc, 2, xh, yh);
     tested_f16[isa]++;
     free(packed), free(scratch);
   }
