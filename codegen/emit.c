@@ -458,18 +458,35 @@ static const char *binary_name(fv_op op) {
 
 /* A Convert to or from binary16 storage (the other side f32 or s8), with the
  * interpreter's arithmetic: round once saturating; widen exactly. */
-static void emit_convert_f16(emitter *e, const fv_node *n, const char *x, const char *y) {
+static void emit_convert_f16(emitter *e, const fv_node *n, const char *x, const char *y, const char *count) {
   const fv_tensor *xt = &e->g->tensors[n->inputs[0]], *yt = &e->g->tensors[n->outputs[0]];
-  const long long count = (long long)fv_tensor_count(yt);
   char fb[40];
   if (xt->storage == FV_STORE_S8)
-    fprintf(e->c, "    fv_dequantize_s8_f16_ref(%s, %lld, %s, %d, %s);\n", x, count, float_lit(xt->q.scale, fb), xt->q.zero_point, y);
+    fprintf(e->c, "    fv_dequantize_s8_f16_ref(%s, %s, %s, %d, %s);\n", x, count, float_lit(xt->q.scale, fb), xt->q.zero_point, y);
   else if (yt->storage == FV_STORE_S8)
-    fprintf(e->c, "    fv_quantize_f16_s8_ref(%s, %lld, %s, %d, %s);\n", x, count, float_lit(yt->q.scale, fb), yt->q.zero_point, y);
-  else if (xt->storage == FV_STORE_F32) fprintf(e->c, "    fv_f32_to_f16_ref(%s, %lld, %s);\n", x, count, y);
-  else if (yt->storage == FV_STORE_F32) fprintf(e->c, "    fv_f16_to_f32_ref(%s, %lld, %s);\n", x, count, y);
-  else fprintf(e->c, "    memcpy(%s, %s, %lld);\n", y, x, count * 2);
+    fprintf(e->c, "    fv_quantize_f16_s8_ref(%s, %s, %s, %d, %s);\n", x, count, float_lit(yt->q.scale, fb), yt->q.zero_point, y);
+  else if (xt->storage == FV_STORE_F32) fprintf(e->c, "    fv_f32_to_f16_ref(%s, %s, %s);\n", x, count, y);
+  else if (yt->storage == FV_STORE_F32) fprintf(e->c, "    fv_f16_to_f32_ref(%s, %s, %s);\n", x, count, y);
+  else fprintf(e->c, "    memcpy(%s, %s, (size_t)(%s) * 2);\n", y, x, count);
   e->used |= K_FP16;
+}
+
+/* The comment above a layer's call: name, operator, shapes, precision, MACs. */
+static void emit_layer_comment(const emitter *e, const fv_node *n, const char *indent) {
+  const fv_graph *g = e->g;
+  const fv_tensor *yt = &g->tensors[n->outputs[0]];
+  char shape[64];
+  shape_text(g, n->outputs[0], shape, sizeof shape);
+  const char *prec = n->precision == FV_STORE_S8 ? "int8" : n->precision == FV_STORE_F16 ? "fp16" : "fp32";
+  fprintf(e->c, "\n%s/* %s  %s%s%s", indent, n->name, fv_op_name(n->op), n->act_name ? "+" : "", n->act_name ? fv_op_name(n->act_op) : "");
+  if (n->op == FV_OP_CONV)
+    fprintf(e->c, " %dx%d%s  %lld->%lld", n->attrs.kernel[0], n->attrs.kernel[1], n->attrs.stride[0] > 1 ? "/2" : "",
+            (long long)g->tensors[n->inputs[0]].dims[1], (long long)yt->dims[1]);
+  fprintf(e->c, "  %s  %s", shape, prec);
+  if (n->macs) fprintf(e->c, "  %.1f MMAC", (double)n->macs * 1e-6);
+  if (n->precision == FV_STORE_S8 && n->op != FV_OP_CONVERT)
+    fprintf(e->c, "  (out scale %.6g, zero point %d)", yt->q.scale, yt->q.zero_point);
+  fputs(" */\n", e->c);
 }
 
 static fv_status emit_node(emitter *e, int ni, fv_error *err) {
@@ -488,15 +505,8 @@ static fv_status emit_node(emitter *e, int ni, fv_error *err) {
   dims4(g, n->outputs[0], yd);
   if (b[0]) dims4(g, n->inputs[1], bd);
   int64_t count = fv_tensor_count(yt);
-  const char *prec = n->precision == FV_STORE_S8 ? "int8" : n->precision == FV_STORE_F16 ? "fp16" : "fp32";
-  fprintf(c, "\n  /* %s  %s%s%s", n->name, fv_op_name(n->op), n->act_name ? "+" : "", n->act_name ? fv_op_name(n->act_op) : "");
-  if (n->op == FV_OP_CONV)
-    fprintf(c, " %dx%d%s  %lld->%lld", n->attrs.kernel[0], n->attrs.kernel[1], n->attrs.stride[0] > 1 ? "/2" : "",
-            (long long)xd[1], (long long)yd[1]);
-  fprintf(c, "  %s  %s", shape, prec);
-  if (n->macs) fprintf(c, "  %.1f MMAC", (double)n->macs * 1e-6);
-  if (s8) fprintf(c, "  (out scale %.6g, zero point %d)", yt->q.scale, yt->q.zero_point);
-  fputs(" */\n  {\n", c);
+  emit_layer_comment(e, n, "  ");
+  fputs("  {\n", c);
   fputs("    FV_LAYER_BEGIN();\n", c);
   int64_t pad_or_elem = elem_bytes(n->precision);
   switch (n->op) {
@@ -508,7 +518,8 @@ static fv_status emit_node(emitter *e, int ni, fv_error *err) {
       fprintf(c, ", %d, %d, %d, %d, n%d_bias, n%d_rq, n%d_rq%s};\n", xt->q.zero_point, yt->q.zero_point, n->s8->out_min,
               n->s8->out_max, ni, ni, ni, n->s8->rq_neg != n->s8->rq_pos ? "_neg" : "");
       if (s8_conv_fast(e, n)) {
-        fprintf(c, "    run_conv_s8(ctx, %s, &p, n%d_packed, %s, %s, %d);\n", isa_enum(e->s8_isa), ni, x, y, (int)yd[2]);
+        fprintf(c, "    run_conv_s8(ctx, %s, &p, n%d_packed, %s, FV_WHOLE(%d), %s, FV_WHOLE(%d), 0, %d);\n", isa_enum(e->s8_isa), ni,
+                x, (int)xd[2], y, (int)yd[2], (int)yd[2]);
         e->used |= K_CONV_S8_FAST;
       } else {
         fprintf(c, "    fv_conv2d_s8_ref(&p, %s, n%d_w, %s);\n", x, ni, y);
@@ -517,7 +528,8 @@ static fv_status emit_node(emitter *e, int ni, fv_error *err) {
     } else if (n->precision == FV_STORE_F16) {  /* weights and bias in the blob (emit_f16_conv_blob) */
       fputs("    static const fv_conv2d_params p = ", c);
       conv_geom(c, g, n);
-      fprintf(c, ";\n    run_conv_f16(ctx, %s, &p, n%d_packed, %s, %s, %d);\n", isa_enum(e->f16_isa), ni, x, y, (int)yd[2]);
+      fprintf(c, ";\n    run_conv_f16(ctx, %s, &p, n%d_packed, %s, FV_WHOLE(%d), %s, FV_WHOLE(%d), 0, %d);\n", isa_enum(e->f16_isa),
+              ni, x, (int)xd[2], y, (int)yd[2], (int)yd[2]);
       e->used |= K_CONV_F16_FAST;
     } else {
       char bias[160] = "NULL", w[160];
@@ -527,7 +539,8 @@ static fv_status emit_node(emitter *e, int ni, fv_error *err) {
       fputs("    static const fv_conv2d_params p = ", c);
       conv_geom(c, g, n);
       if (n->precision == FV_STORE_F32 && e->f32_isa != FV_ISA_REF) {
-        fprintf(c, ";\n    run_conv_f32(ctx, %s, &p, n%d_packed, %s, %s, %d);\n", isa_enum(e->f32_isa), ni, x, y, (int)yd[2]);
+        fprintf(c, ";\n    run_conv_f32(ctx, %s, &p, n%d_packed, %s, FV_WHOLE(%d), %s, FV_WHOLE(%d), 0, %d);\n",
+                isa_enum(e->f32_isa), ni, x, (int)xd[2], y, (int)yd[2], (int)yd[2]);
         e->used |= K_CONV_F32_FAST;
       } else {
         fprintf(c, ";\n    fv_conv2d_f32_ref(&p, %s, %s, %s, %s);\n", x, w, bias, y);
@@ -647,7 +660,9 @@ static fv_status emit_node(emitter *e, int ni, fv_error *err) {
     const fv_tensor *xt = &g->tensors[n->inputs[0]];
     char fb[40];
     if (xt->storage == FV_STORE_F16 || yt->storage == FV_STORE_F16) {
-      emit_convert_f16(e, n, x, y);
+      char cnt[32];
+      snprintf(cnt, sizeof cnt, "%lld", (long long)count);
+      emit_convert_f16(e, n, x, y, cnt);
       break;
     }
     if (yt->storage == FV_STORE_S8) {
@@ -754,6 +769,302 @@ static fv_status emit_node(emitter *e, int ni, fv_error *err) {
   return FV_OK;
 }
 
+/* --- fused chains: the tile plan's bands ------------------------------------------ */
+
+/* How a node of a chain reaches tensor t in one band: a band buffer holding
+ * rows [r[2k], ...) of it (BAND, BOTH) or the whole tensor (FULL_IN,
+ * FULL_OUT, constants).  Element (c, y, x) is at ptr + c * plane + (y - row0) * width. */
+typedef struct bview {
+  char ptr[160], row0[32];
+  long long rows, width, chans, plane;
+  int step;  /* as an elementwise operand: 0 one value, 1 per channel, 2 one plane for every channel */
+} bview;
+
+static void band_off_name(const fv_graph *g, int t, char *out, size_t size) {
+  char id[48];
+  c_ident(g->tensors[t].name, id, sizeof id);
+  snprintf(out, size, "OFFB_T%d%s%s", t, id[0] ? "_" : "", id);
+}
+
+static int band_buffered(const fv_tile_chain *ch, int t) {
+  int k = fv_tile_find(ch, t);
+  return k >= 0 && (ch->tensors[k].kind == FV_TILE_BAND || ch->tensors[k].kind == FV_TILE_BOTH);
+}
+
+static void band_view(const emitter *e, const fv_tile_chain *ch, const fv_node *n, int input, bview *v) {
+  const fv_graph *g = e->g;
+  const int t = input >= 0 ? n->inputs[input] : n->outputs[0];
+  int64_t d[4];
+  dims4(g, t, d);
+  v->width = d[3], v->chans = d[1];
+  const int k = fv_tile_find(ch, t);
+  if (band_buffered(ch, t)) {
+    char off[96];
+    band_off_name(g, t, off, sizeof off);
+    snprintf(v->ptr, sizeof v->ptr, "((%s *)(A + %s))", ctype(g->tensors[t].storage), off);
+    snprintf(v->row0, sizeof v->row0, "r[%d]", 2 * k);
+    v->rows = ch->tensors[k].rows;
+  } else {
+    if (input >= 0) operand_expr(e, n, input, v->ptr, sizeof v->ptr);
+    else buf_expr(e, t, v->ptr, sizeof v->ptr);
+    snprintf(v->row0, sizeof v->row0, "0");
+    v->rows = d[2];
+  }
+  v->plane = v->rows * v->width;
+  int64_t yd[4];
+  dims4(g, n->outputs[0], yd);
+  v->step = uk_plane_step(d, yd);
+}
+
+/* Element pointer of view v at channel `chan` (an expression), row `row`. */
+static void band_ptr(const bview *v, const char *chan, const char *row, char *out, size_t size) {
+  if (v->step == 0) snprintf(out, size, "%s", v->ptr);
+  else snprintf(out, size, "(%s + (size_t)(%s) * %lld + (size_t)(%s - %s) * %lld)", v->ptr, v->step == 2 ? "0" : chan, v->plane,
+                row, v->row0, v->width);
+}
+
+/* Whether node n runs inside a band (emit_band_node); chains with any other
+ * node run layer by layer (fv_plan_config.can_band). */
+static int band_ok(const emitter *e, const fv_node *n) {
+  const fv_graph *g = e->g;
+  for (int i = 0; i < g->num_states; i++)
+    if (g->states[i].output == n->outputs[0]) return 0;  /* the hold scheme is not emitted */
+  const int s8 = n->precision == FV_STORE_S8 && n->op != FV_OP_CONVERT;
+  int64_t yd[4];
+  dims4(g, n->outputs[0], yd);
+  if (yd[0] != 1) return 0;
+  switch (n->op) {
+  case FV_OP_CONV:
+    if (s8) return s8_conv_fast(e, n);
+    return n->precision == FV_STORE_F16 || e->f32_isa != FV_ISA_REF;
+  case FV_OP_SPACE_TO_DEPTH: case FV_OP_DEPTH_TO_SPACE: return 1;
+  case FV_OP_CONCAT:
+    return n->attrs.axis + (4 - g->tensors[n->outputs[0]].rank) == 1 && !(s8 && !n->s8);
+  case FV_OP_CONVERT: case FV_OP_IDENTITY: break;
+  default:
+    if (n->op == FV_OP_BATCHNORM || n->op == FV_OP_MAXPOOL || n->op == FV_OP_AVGPOOL || n->op == FV_OP_RESIZE ||
+        n->op == FV_OP_UPSAMPLE || n->op == FV_OP_PAD || n->op == FV_OP_SLICE)
+      return 0;
+    if (s8 && n->op == FV_OP_CONCAT) return 0;
+  }
+  for (int k = 0; k < n->num_inputs && k < 2; k++) {  /* elementwise: same dims, one value or one plane */
+    if (n->inputs[k] < 0) continue;
+    int64_t d[4];
+    dims4(g, n->inputs[k], d);
+    const int step = uk_plane_step(d, yd);
+    if (step < 0 || (s8 && n->s8 && n->s8->consts[k] && step != 0)) return 0;
+  }
+  return n->num_inputs <= 2 || n->op == FV_OP_CLIP;
+}
+
+int fv_emit_can_band(const fv_graph *g, int node, const fv_board *board) {
+  emitter e = {.g = g, .s8_isa = board_s8_isa(board), .f32_isa = board_f32_isa(board), .f16_isa = board_f16_isa(board)};
+  return band_ok(&e, &g->nodes[node]);
+}
+
+/* One elementwise call per channel of the band's rows [R0, R1) of y. */
+static void emit_band_eltwise(emitter *e, int ni, const fv_tile_chain *ch) {
+  const fv_graph *g = e->g;
+  const fv_node *n = &g->nodes[ni];
+  FILE *c = e->c;
+  const int s8 = n->precision == FV_STORE_S8 && n->op != FV_OP_CONVERT;
+  bview y, a, b = {.step = -1};
+  band_view(e, ch, n, -1, &y);
+  band_view(e, ch, n, 0, &a);
+  const int binary = n->num_inputs > 1 && n->inputs[1] >= 0 && n->op != FV_OP_CLIP && !(n->op == FV_OP_POW && n->num_inputs < 2);
+  if (binary) band_view(e, ch, n, 1, &b);
+  const int k = fv_tile_find(ch, n->outputs[0]);
+  char R0[16], R1[16], yp[400], ap[400], bp[400] = "", fb[40];
+  snprintf(R0, sizeof R0, "r[%d]", 2 * k), snprintf(R1, sizeof R1, "r[%d]", 2 * k + 1);
+  band_ptr(&y, "ch", R0, yp, sizeof yp);
+  band_ptr(&a, "ch", R0, ap, sizeof ap);
+  if (binary) band_ptr(&b, "ch", R0, bp, sizeof bp);
+  if (s8) {  /* int8 constant operands (one value, band_ok): their requantized copies */
+    for (int i = 0; i < 2; i++)
+      if (n->s8 && n->s8->consts[i]) snprintf(i ? bp : ap, sizeof ap, "n%d_const%d", ni, i);
+  }
+  fprintf(c, "      const size_t count = (size_t)(%s - %s) * %lld;\n      for (int ch = 0; ch < %lld; ch++) {\n", R1, R0, y.width, y.chans);
+  const fv_tensor *xt = &g->tensors[n->inputs[0]], *yt = &g->tensors[n->outputs[0]];
+  const int sa = a.step ? 1 : 0, sb = b.step ? 1 : 0;
+  if (n->op == FV_OP_CONVERT || n->op == FV_OP_IDENTITY) {
+    if (n->op == FV_OP_IDENTITY) fprintf(c, "        memcpy(%s, %s, count * %d);\n", yp, ap, elem_bytes(yt->storage));
+    else if (xt->storage == FV_STORE_F16 || yt->storage == FV_STORE_F16) {
+      fputs("    ", c);
+      emit_convert_f16(e, n, ap, yp, "count");
+    } else if (yt->storage == FV_STORE_S8) {
+      fprintf(c, "        const uk_call u = {.kind = UK_QUANT, .x = %s, .y = %s, .scale = %s, .zp0 = %d};\n        run_uk(ctx, &u, count, UK_GRAIN);\n",
+              ap, yp, float_lit(yt->q.scale, fb), yt->q.zero_point);
+      e->used |= K_UK_QUANT;
+    } else if (xt->storage == FV_STORE_S8) {
+      fprintf(c, "        const uk_call u = {.kind = UK_DEQUANT, .x = %s, .y = %s, .scale = %s, .zp0 = %d};\n        run_uk(ctx, &u, count, UK_GRAIN);\n",
+              ap, yp, float_lit(xt->q.scale, fb), xt->q.zero_point);
+      e->used |= K_UK_QUANT;
+    } else fprintf(c, "        memcpy(%s, %s, count * 4);\n", yp, ap);
+  } else if (binary) {
+    if (s8 && (n->op == FV_OP_ADD || n->op == FV_OP_SUB)) {
+      fprintf(c, "        const uk_call u = {.kind = UK_ADD, .p = &p, .x = %s, .sa = %d, .b = %s, .sb = %d, .y = %s};\n"
+                 "        run_uk(ctx, &u, count, UK_GRAIN);\n", ap, sa, bp, sb, yp);
+      e->used |= K_UK_ADD;
+    } else if (!s8 && n->precision == FV_STORE_F32 && n->op != FV_OP_POW) {
+      fprintf(c, "        const uk_call u = {.kind = UK_BINARY, .op = %s, .x = %s, .sa = %d, .b = %s, .sb = %d, .y = %s};\n"
+                 "        run_uk(ctx, &u, count, UK_GRAIN);\n", binary_name(n->op), ap, sa, bp, sb, yp);
+      e->used |= K_UK_BINARY;
+    } else {  /* the reference kernels, on one channel's rows */
+      fprintf(c, "        const int64_t rows = %s - %s, ad[4] = {1, 1, %s, %lld}, bd[4] = {1, 1, %s, %lld}, yd[4] = {1, 1, rows, %lld};\n",
+              R1, R0, sa ? "rows" : "1", sa ? a.width : 1LL, sb ? "rows" : "1", sb ? b.width : 1LL, y.width);
+      if (s8) fprintf(c, "        fv_mul_s8_ref(&p, %s, ad, %s, bd, %s, yd);\n", ap, bp, yp), e->used |= K_ELTWISE_S8;
+      else fprintf(c, "        fv_binary_%s_ref(%s, %s, ad, %s, bd, %s, yd);\n", n->precision == FV_STORE_F16 ? "f16" : "f32",
+                   binary_name(n->op), ap, bp, yp), e->used |= K_BINARY_F32;
+    }
+  } else if (s8) {
+    fprintf(c, "        const uk_call u = {.kind = UK_LUT, .p = n%d_lut, .x = %s, .y = %s};\n        run_uk(ctx, &u, count, UK_GRAIN);\n", ni, ap, yp);
+    e->used |= K_UK_REQUANT;
+  } else if (n->precision == FV_STORE_F16) {
+    fprintf(c, "        fv_unary_f16_ref(act, %s, %s, count);\n", ap, yp);
+    e->used |= K_UNARY_F32;
+  } else {
+    fprintf(c, "        const uk_call u = {.kind = UK_UNARY, .act = act, .x = %s, .y = %s};\n        run_uk(ctx, &u, count, UK_GRAIN);\n", ap, yp);
+    e->used |= K_UK_BINARY;
+  }
+  fputs("      }\n", c);
+}
+
+/* Node ni of chain ch, for the rows of its output that band `band` computes. */
+static fv_status emit_band_node(emitter *e, int ni, const fv_tile_chain *ch, fv_error *err) {
+  const fv_graph *g = e->g;
+  const fv_node *n = &g->nodes[ni];
+  FILE *c = e->c;
+  if (!band_ok(e, n)) return fv_fail(err, FV_ERR_UNSUPPORTED, "%s: node \"%s\": not runnable in a band", g->path, n->name);
+  const int s8 = n->precision == FV_STORE_S8 && n->op != FV_OP_CONVERT;
+  const int k = fv_tile_find(ch, n->outputs[0]);
+  bview y, x;
+  band_view(e, ch, n, -1, &y);
+  band_view(e, ch, n, 0, &x);
+  emit_layer_comment(e, n, "    ");
+  fputs("    {\n      FV_LAYER_BEGIN();\n", c);
+  switch (n->op) {
+  case FV_OP_CONV: {
+    const char *dt = s8 ? "s8" : n->precision == FV_STORE_F16 ? "f16" : "f32";
+    fv_conv_isa isa = s8 ? e->s8_isa : n->precision == FV_STORE_F16 ? e->f16_isa : e->f32_isa;
+    if (s8) {
+      fprintf(c, "      static const fv_conv2d_s8_params p = {");
+      conv_geom(c, g, n);
+      fprintf(c, ", %d, %d, %d, %d, n%d_bias, n%d_rq, n%d_rq%s};\n", g->tensors[n->inputs[0]].q.zero_point,
+              g->tensors[n->outputs[0]].q.zero_point, n->s8->out_min, n->s8->out_max, ni, ni, ni,
+              n->s8->rq_neg != n->s8->rq_pos ? "_neg" : "");
+      e->used |= K_CONV_S8_FAST;
+    } else {
+      fputs("      static const fv_conv2d_params p = ", c);
+      conv_geom(c, g, n);
+      fputs(";\n", c);
+      e->used |= n->precision == FV_STORE_F16 ? K_CONV_F16_FAST : K_CONV_F32_FAST;
+    }
+    fprintf(c, "      run_conv_%s(ctx, %s, &p, n%d_packed, %s, (fv_rows_view){%s, %lld}, %s, (fv_rows_view){%s, %lld}, r[%d], r[%d]);\n",
+            dt, isa_enum(isa), ni, x.ptr, x.row0, x.rows, y.ptr, y.row0, y.rows, 2 * k, 2 * k + 1);
+    break;
+  }
+  case FV_OP_SPACE_TO_DEPTH:
+  case FV_OP_DEPTH_TO_SPACE: {
+    int64_t xd[4];
+    dims4(g, n->inputs[0], xd);
+    fprintf(c, "      fv_%s_rows_ref(%s, %d, %d, %d, %d, %d, %s, (fv_rows_view){%s, %lld}, %s, (fv_rows_view){%s, %lld}, r[%d], r[%d]);\n",
+            n->op == FV_OP_SPACE_TO_DEPTH ? "space_to_depth" : "depth_to_space",
+            n->attrs.order == FV_SHUFFLE_CRD ? "FV_SHUFFLE_CRD" : "FV_SHUFFLE_DCR", n->attrs.block, (int)xd[1], (int)xd[2],
+            (int)xd[3], elem_bytes(n->precision), x.ptr, x.row0, x.rows, y.ptr, y.row0, y.rows, 2 * k, 2 * k + 1);
+    e->used |= K_SHUFFLE;
+    break;
+  }
+  case FV_OP_CONCAT: {
+    char R0[16], yp[400], xp[400], chan[48];
+    snprintf(R0, sizeof R0, "r[%d]", 2 * k);
+    fprintf(c, "      const size_t count = (size_t)(r[%d] - r[%d]) * %lld;\n", 2 * k + 1, 2 * k, y.width);
+    long long off = 0;
+    for (int i = 0; i < n->num_inputs; i++) {
+      bview xi;
+      band_view(e, ch, n, i, &xi);
+      xi.step = 1;
+      snprintf(chan, sizeof chan, "ch + %lld", off);
+      band_ptr(&y, chan, R0, yp, sizeof yp);
+      band_ptr(&xi, "ch", R0, xp, sizeof xp);
+      fprintf(c, "      for (int ch = 0; ch < %lld; ch++) {\n", xi.chans);
+      if (s8 && !n->s8->in_copy[i]) {
+        const fv_tensor *it = &g->tensors[n->inputs[i]];
+        fprintf(c, "        const uk_call u = {.kind = UK_REQUANT, .x = %s, .y = %s, .zp0 = %d, .zp1 = %d, .rq = {%d, %d}};\n"
+                   "        run_uk(ctx, &u, count, UK_GRAIN);\n", xp, yp, it->q.zero_point, g->tensors[n->outputs[0]].q.zero_point,
+                n->s8->in_rq[i].m, n->s8->in_rq[i].n);
+        e->used |= K_UK_REQUANT;
+      } else fprintf(c, "        memcpy(%s, %s, count * %d);\n", yp, xp, elem_bytes(n->precision));
+      fputs("      }\n", c);
+      off += xi.chans;
+    }
+    break;
+  }
+  default:
+    if (s8 && (n->op == FV_OP_ADD || n->op == FV_OP_SUB)) {
+      const fv_add_s8_params *p = &n->s8->add;
+      fprintf(c, "      static const fv_add_s8_params p = {%d, %d, %d, %d, %d, %d, %d, %d};\n", p->a_zp, p->b_zp, p->out_zp, p->ka,
+              p->kb, p->n, p->out_min, p->out_max);
+    } else if (s8 && (n->op == FV_OP_MUL || n->op == FV_OP_DIV)) {
+      const fv_mul_s8_params *p = &n->s8->mul;
+      fprintf(c, "      static const fv_mul_s8_params p = {%d, %d, %d, {%d, %d}, %d, %d};\n", p->a_zp, p->b_zp, p->out_zp, p->rq.m,
+              p->rq.n, p->out_min, p->out_max);
+    } else if (!s8 && n->op != FV_OP_CONVERT && n->op != FV_OP_IDENTITY && !(n->num_inputs > 1 && n->inputs[1] >= 0 && n->op != FV_OP_CLIP)) {
+      fv_activation a = fv_node_activation(n);
+      if (n->op == FV_OP_FLOOR) a.op = FV_UNARY_FLOOR;
+      fprintf(c, "      static const fv_activation act = {%d, ", (int)a.op);
+      print_float(c, a.alpha);
+      fputs(", ", c);
+      print_float(c, a.beta);
+      fputs("};\n", c);
+    }
+    emit_band_eltwise(e, ni, ch);
+  }
+  if (n->precision == FV_STORE_F16) e->used |= K_FP16;
+  const fv_tile_tensor *tt = &ch->tensors[k];
+  if (tt->kind == FV_TILE_BOTH) {  /* the band's share of rows, also into the whole tensor */
+    char whole[160];
+    buf_expr(e, n->outputs[0], whole, sizeof whole);
+    fprintf(c, "      const int s0 = (int)((int64_t)band * %d / %d), s1 = (int)((int64_t)(band + 1) * %d / %d);\n"
+               "      for (int ch = 0; ch < %lld; ch++)\n"
+               "        memcpy(%s + (size_t)ch * %lld + (size_t)s0 * %lld, %s + (size_t)ch * %lld + (size_t)(s0 - %s) * %lld,\n"
+               "               (size_t)(s1 - s0) * %lld * %d);\n",
+            tt->height, ch->num_bands, tt->height, ch->num_bands, y.chans, whole, (long long)tt->height * y.width, y.width, y.ptr,
+            y.plane, y.row0, y.width, y.width, elem_bytes(g->tensors[n->outputs[0]].storage));
+  }
+  fprintf(c, "      FV_LAYER_END(%d);\n    }\n    FV_AFTER_LAYER(%d);\n", e->plan->node_step[ni], e->plan->node_step[ni]);
+  return FV_OK;
+}
+
+/* Chain ch: a loop over its bands, each running every node of the chain on
+ * the rows that band needs, from a table of them (tiling.h). */
+static fv_status emit_chain(emitter *e, int ci, char *emitted, fv_error *err) {
+  const fv_tile_chain *ch = &e->o->tiles->chains[ci];
+  FILE *c = e->c;
+  fprintf(c, "\n  /* chain %d: steps %d..%d, %d layers fused over %d bands of %d rows (halo %d rows);\n"
+             "   * band buffers %lld bytes, working set %lld bytes, %.1f%% MACs recomputed */\n  {\n",
+          ci, ch->first_step, ch->last_step, ch->num_nodes, ch->num_bands, ch->band_rows, ch->halo, (long long)ch->band_bytes,
+          (long long)ch->working_set, ch->macs ? 100.0 * (double)ch->extra_macs / (double)ch->macs : 0.0);
+  fprintf(c, "    /* per band, rows [row0, row1) of each tensor:");
+  for (int k = 0; k < ch->num_tensors; k++) fprintf(c, "%s %s", k ? "," : "", e->g->tensors[ch->tensors[k].tensor].name);
+  fprintf(c, " */\n    static const int32_t rows[%d][%d] = {\n", ch->num_bands, 2 * ch->num_tensors);
+  for (int b = 0; b < ch->num_bands; b++) {
+    fputs("      {", c);
+    for (int k = 0; k < ch->num_tensors; k++) {
+      size_t i = (size_t)b * ch->num_tensors + k;
+      fprintf(c, "%s%d, %d", k ? ", " : "", ch->row0[i], ch->row1[i]);
+    }
+    fputs("},\n", c);
+  }
+  fprintf(c, "    };\n    for (int band = 0; band < %d; band++) {\n      const int32_t *r = rows[band];\n", ch->num_bands);
+  fv_status st = FV_OK;
+  for (int i = 0; !st && i < ch->num_nodes; i++) {
+    emit_constants(e, ch->nodes[i], emitted);
+    st = emit_band_node(e, ch->nodes[i], ch, err);
+  }
+  fprintf(c, "    }\n  }\n  FV_AFTER_CHAIN(%d);\n", ci);
+  return st;
+}
+
 /* --- files ------------------------------------------------------------------------- */
 
 static fv_status make_dirs(const char *path, fv_error *err) {
@@ -839,18 +1150,22 @@ static void emit_io_table(FILE *c, const fv_graph *g, const char *name, const in
   fputs("};\n", c);
 }
 
-/* run_conv_f16: an fp16 convolution's output rows split over the pool, as run_conv_f32. */
-static void emit_conv_f16_runner(FILE *c) {
-  fputs("typedef struct conv_f16_job {\n  fv_conv_isa isa;\n  const fv_conv2d_params *p;\n  const void *packed;\n"
-        "  const uint16_t *x;\n  uint16_t *y;\n  int rows;\n  unsigned char *scratch;\n} conv_f16_job;\n\n"
-        "static void conv_f16_rows(void *arg, int worker) {\n  const conv_f16_job *j = arg;\n"
-        "  int r0 = j->rows * worker / FV_THREADS, r1 = j->rows * (worker + 1) / FV_THREADS;\n"
-        "  fv_conv2d_f16_run(j->isa, j->p, j->packed, j->x, j->y, r0, r1, j->scratch + (size_t)worker * MODEL_SCRATCH_BYTES);\n}\n\n"
-        "static void run_conv_f16(model_context *ctx, fv_conv_isa isa, const fv_conv2d_params *p, const void *packed,\n"
-        "                         const uint16_t *x, uint16_t *y, int rows) {\n"
-        "  conv_f16_job j = {isa, p, packed, x, y, rows, ctx->arena + MODEL_SCRATCH_OFFSET};\n"
-        "#if FV_THREADS > 1\n  ctx->pool.job = conv_f16_rows;\n  ctx->pool.arg = &j;\n  pthread_barrier_wait(&ctx->pool.start);\n"
-        "  conv_f16_rows(&j, 0);\n  pthread_barrier_wait(&ctx->pool.done);\n#else\n  conv_f16_rows(&j, 0);\n#endif\n}\n\n", c);
+/* run_conv_<dt>: a convolution's output rows [oy0, oy1) split over the pool;
+ * x and y are views (FV_WHOLE for whole tensors, band buffers in chains). */
+static void emit_conv_runner(FILE *c, const char *dt, const char *ctype, const char *params) {
+  fprintf(c, "typedef struct conv_%s_job {\n  fv_conv_isa isa;\n  const %s *p;\n  const void *packed;\n"
+             "  const %s *x;\n  fv_rows_view xv;\n  %s *y;\n  fv_rows_view yv;\n  int oy0, oy1;\n  unsigned char *scratch;\n"
+             "} conv_%s_job;\n\n", dt, params, ctype, ctype, dt);
+  fprintf(c, "static void conv_%s_rows(void *arg, int worker) {\n  const conv_%s_job *j = arg;\n"
+             "  const int n = j->oy1 - j->oy0, r0 = j->oy0 + n * worker / FV_THREADS, r1 = j->oy0 + n * (worker + 1) / FV_THREADS;\n"
+             "  fv_conv2d_%s_run_view(j->isa, j->p, j->packed, j->x, j->xv, j->y, j->yv, r0, r1,\n"
+             "                        j->scratch + (size_t)worker * MODEL_SCRATCH_BYTES);\n}\n\n", dt, dt, dt);
+  fprintf(c, "static void run_conv_%s(model_context *ctx, fv_conv_isa isa, const %s *p, const void *packed, const %s *x,\n"
+             "                         fv_rows_view xv, %s *y, fv_rows_view yv, int oy0, int oy1) {\n"
+             "  conv_%s_job j = {isa, p, packed, x, xv, y, yv, oy0, oy1, ctx->arena + MODEL_SCRATCH_OFFSET};\n"
+             "#if FV_THREADS > 1\n  ctx->pool.job = conv_%s_rows;\n  ctx->pool.arg = &j;\n  pthread_barrier_wait(&ctx->pool.start);\n"
+             "  conv_%s_rows(&j, 0);\n  pthread_barrier_wait(&ctx->pool.done);\n#else\n  conv_%s_rows(&j, 0);\n#endif\n}\n\n",
+          dt, params, ctype, ctype, dt, dt, dt, dt);
 }
 
 fv_status fv_emit(const fv_graph *g, const fv_mem_plan *plan, const fv_emit_opts *o, const char *dir, fv_error *err) {
@@ -872,6 +1187,12 @@ fv_status fv_emit(const fv_graph *g, const fv_mem_plan *plan, const fv_emit_opts
   FILE *model_c = e.c;
   e.c = body;
   for (int s = 0; !st && s < plan->num_steps; s++) {
+    const int ci = o->tiles ? o->tiles->node_chain[plan->steps[s]] : -1;
+    if (ci >= 0) {
+      st = emit_chain(&e, ci, emitted, err);
+      s = o->tiles->chains[ci].last_step;
+      continue;
+    }
     emit_constants(&e, plan->steps[s], emitted);
     st = emit_node(&e, plan->steps[s], err);
   }
@@ -905,9 +1226,20 @@ fv_status fv_emit(const fv_graph *g, const fv_mem_plan *plan, const fv_emit_opts
             g->tensors[t].storage == FV_STORE_S8 ? "int8" : g->tensors[t].storage == FV_STORE_F16 ? "binary16" : "float",
             (long long)bf->bytes, bf->first, bf->last);
   }
-  fputs("\n/* FV_ARENA_POISON: fill what dies after each step, so a wrong offset shows. */\n"
+  for (int b = 0; b < plan->num_bufs; b++) {
+    const fv_mem_buf *bf = &plan->bufs[b];
+    if (bf->kind != FV_BUF_BAND) continue;
+    char off[96];
+    band_off_name(g, bf->tensor, off, sizeof off);
+    fprintf(c, "#define %-40s %8lld  /* band buffer of chain %d, %d rows, %lld bytes, steps %d..%d */\n", off,
+            (long long)bf->offset, bf->chain, bf->rows, (long long)bf->bytes, bf->first, bf->last);
+  }
+  fputs("\n#define FV_WHOLE(height) ((fv_rows_view){0, (height)})  /* a whole tensor as a view */\n", c);
+  fputs("\n/* FV_ARENA_POISON: fill what dies after each step, so a wrong offset shows\n"
+        " * (in a chain: band buffers after each step, whole tensors after the chain). */\n"
         "#ifdef FV_ARENA_POISON\nvoid fv_arena_poison(unsigned char *arena, int step);\n"
-        "#define FV_AFTER_LAYER(step) fv_arena_poison(A, step)\n#else\n#define FV_AFTER_LAYER(step) ((void)0)\n#endif\n\n", c);
+        "#define FV_AFTER_LAYER(step) fv_arena_poison(A, step)\n#define FV_AFTER_CHAIN(chain) fv_arena_poison(A, -1 - (chain))\n"
+        "#else\n#define FV_AFTER_LAYER(step) ((void)0)\n#define FV_AFTER_CHAIN(chain) ((void)0)\n#endif\n\n", c);
   fputs("/* FV_PROFILE: a monotonic timestamp around every layer, handed to\n"
         " * fv_profile_layer (the runner records them); without it, nothing. */\n"
         "#ifdef FV_PROFILE\nlong long fv_profile_now(void);\nvoid fv_profile_layer(int step, long long t0_ns, long long t1_ns);\n"
@@ -931,30 +1263,9 @@ fv_status fv_emit(const fv_graph *g, const fv_mem_plan *plan, const fv_emit_opts
         "  void (*job)(void *arg, int worker);\n  void *arg;\n} fv_pool;\n#endif\n\n", c);
   fputs("typedef struct model_context {\n  unsigned char *arena, *state;\n#if FV_THREADS > 1\n  fv_pool pool;\n"
         "  struct worker { struct model_context *ctx; int index; } workers[FV_THREADS - 1];\n#endif\n} model_context;\n\n", c);
-  if (e.used & K_CONV_F32_FAST)
-    fputs("typedef struct conv_f32_job {\n  fv_conv_isa isa;\n  const fv_conv2d_params *p;\n  const void *packed;\n"
-          "  const float *x;\n  float *y;\n  int rows;\n  unsigned char *scratch;\n} conv_f32_job;\n\n"
-          "static void conv_f32_rows(void *arg, int worker) {\n  const conv_f32_job *j = arg;\n"
-          "  int r0 = j->rows * worker / FV_THREADS, r1 = j->rows * (worker + 1) / FV_THREADS;\n"
-          "  fv_conv2d_f32_run(j->isa, j->p, j->packed, j->x, j->y, r0, r1, j->scratch + (size_t)worker * MODEL_SCRATCH_BYTES);\n}\n\n"
-          "static void run_conv_f32(model_context *ctx, fv_conv_isa isa, const fv_conv2d_params *p, const void *packed,\n"
-          "                         const float *x, float *y, int rows) {\n"
-          "  conv_f32_job j = {isa, p, packed, x, y, rows, ctx->arena + MODEL_SCRATCH_OFFSET};\n"
-          "#if FV_THREADS > 1\n  ctx->pool.job = conv_f32_rows;\n  ctx->pool.arg = &j;\n  pthread_barrier_wait(&ctx->pool.start);\n"
-          "  conv_f32_rows(&j, 0);\n  pthread_barrier_wait(&ctx->pool.done);\n#else\n  conv_f32_rows(&j, 0);\n#endif\n}\n\n", c);
-  if (e.used & K_CONV_F16_FAST) emit_conv_f16_runner(c);
-  if (e.used & K_CONV_S8_FAST) {
-    fputs("typedef struct conv_job {\n  fv_conv_isa isa;\n  const fv_conv2d_s8_params *p;\n  const void *packed;\n"
-          "  const int8_t *x;\n  int8_t *y;\n  int rows;\n  unsigned char *scratch;\n} conv_job;\n\n"
-          "static void conv_rows(void *arg, int worker) {\n  const conv_job *j = arg;\n"
-          "  int r0 = j->rows * worker / FV_THREADS, r1 = j->rows * (worker + 1) / FV_THREADS;\n"
-          "  fv_conv2d_s8_run(j->isa, j->p, j->packed, j->x, j->y, r0, r1, j->scratch + (size_t)worker * MODEL_SCRATCH_BYTES);\n}\n\n"
-          "static void run_conv_s8(model_context *ctx, fv_conv_isa isa, const fv_conv2d_s8_params *p, const void *packed,\n"
-          "                        const int8_t *x, int8_t *y, int rows) {\n"
-          "  conv_job j = {isa, p, packed, x, y, rows, ctx->arena + MODEL_SCRATCH_OFFSET};\n"
-          "#if FV_THREADS > 1\n  ctx->pool.job = conv_rows;\n  ctx->pool.arg = &j;\n  pthread_barrier_wait(&ctx->pool.start);\n"
-          "  conv_rows(&j, 0);\n  pthread_barrier_wait(&ctx->pool.done);\n#else\n  conv_rows(&j, 0);\n#endif\n}\n\n", c);
-  }
+  if (e.used & K_CONV_F32_FAST) emit_conv_runner(c, "f32", "float", "fv_conv2d_params");
+  if (e.used & K_CONV_F16_FAST) emit_conv_runner(c, "f16", "uint16_t", "fv_conv2d_params");
+  if (e.used & K_CONV_S8_FAST) emit_conv_runner(c, "s8", "int8_t", "fv_conv2d_s8_params");
   if (e.used & (K_UK_ANY & ~K_UK_SHUFFLE)) {
     const char *I = e.uk_isa;
     fputs("/* The elementwise and data-movement layers (ukernels.h): one record per call,\n"
@@ -1013,11 +1324,18 @@ fv_status fv_emit(const fv_graph *g, const fv_mem_plan *plan, const fv_emit_opts
         "    if (pthread_create(&ctx->pool.threads[i], NULL, worker_main, &ctx->workers[i])) return -1;\n  }\n#endif\n"
         "  return 0;\n}\n\n", c);
   fputs("#ifdef FV_ARENA_POISON\n/* Bytes of each arena buffer whose last step is `step`. */\nvoid fv_arena_poison(unsigned char *arena, int step) {\n  switch (step) {\n", c);
-  for (int s = 0; s < plan->num_steps; s++) {
+  const int num_chains = o->tiles ? o->tiles->num_chains : 0;
+  for (int s = -num_chains; s < plan->num_steps; s++) {  /* s < 0: after chain -1 - s */
     int any = 0;
+    const fv_tile_chain *chain = s < 0 ? &o->tiles->chains[-1 - s] : NULL;
+    const int in_chain = s >= 0 && o->tiles && o->tiles->node_chain[plan->steps[s]] >= 0;
     for (int b = 0; b < plan->num_bufs; b++) {
       const fv_mem_buf *bf = &plan->bufs[b];
-      if (bf->region != FV_REGION_ARENA || bf->last != s || bf->state_copy || fv_graph_is_output(g, bf->tensor)) continue;
+      if (bf->region != FV_REGION_ARENA || bf->state_copy || fv_graph_is_output(g, bf->tensor)) continue;
+      /* inside a chain's loop only band buffers die; the whole tensors it uses, after it */
+      if (chain ? bf->kind == FV_BUF_BAND || bf->last < chain->first_step || bf->last > chain->last_step
+                : bf->last != s || (in_chain && bf->kind != FV_BUF_BAND))
+        continue;
       int taken_over = 0;  /* an in-place output now lives in these bytes */
       for (int o2 = 0; o2 < plan->num_bufs; o2++) taken_over |= plan->bufs[o2].inplace_of == b;
       if (taken_over) continue;

@@ -14,10 +14,15 @@ typedef struct fv_emit_opts {
   const char *precision;       /* "int8", "fp16", "fp32", "mixed" */
   const fv_board *board;
   const char *board_cflags;    /* BOARD_CFLAGS of the board profile */
+  const fv_tile_plan *tiles;   /* the chains plan was made with, run band by band; NULL: none */
 } fv_emit_opts;
 
 /* Writes DIR/model.c, model.h, weights.c, weights.h, model_run.c, Makefile and
  * DIR/fovea/ (the runtime sources the model uses). */
 fv_status fv_emit(const fv_graph *g, const fv_mem_plan *plan, const fv_emit_opts *o, const char *dir, fv_error *err);
+
+/* Whether the emitter can run node `node` inside a band of a fused chain for
+ * this board (fv_plan_config.can_band). */
+int fv_emit_can_band(const fv_graph *g, int node, const fv_board *board);
 
 #endif

@@ -923,7 +923,7 @@ fv_status fv_plan_model(const fv_graph *g, const fv_plan_config *c, fv_model_pla
   if (c->elem_size) memcpy(mp->elem_size, c->elem_size, (size_t)g->num_tensors * sizeof *mp->elem_size);
   else fv_plan_elem_sizes(g, c->act_bytes, mp->elem_size);
   fv_tile_opts to = {.elem_size = mp->elem_size, .board = c->board, .band_rows = c->band_rows,
-                     .max_recompute = c->max_recompute, .no_chains = c->board == NULL};
+                     .max_recompute = c->max_recompute, .no_chains = c->board == NULL, .can_band = c->can_band};
   fv_status st = fv_tile_plan_build(g, &to, &mp->tiles, err);
   fv_mem_opts mo = {.elem_size = mp->elem_size, .io_caller = c->io_caller, .order = mp->tiles.steps,
                     .num_order = mp->tiles.num_steps, .search = c->search};

@@ -160,6 +160,9 @@ typedef struct fv_plan_config {
   int band_rows;          /* > 0: force the band height of every chain */
   double max_recompute;   /* 0: FV_TILE_MAX_RECOMPUTE */
   fv_search_opts search;
+  /* NULL, or whether the code generator can run a node in a band
+   * (fv_tile_opts.can_band) */
+  int (*can_band)(const fv_graph *g, int node, const fv_board *board);
 } fv_plan_config;
 
 typedef struct fv_model_plan {

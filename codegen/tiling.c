@@ -572,7 +572,7 @@ fv_status fv_tile_plan_build(const fv_graph *g, const fv_tile_opts *o, fv_tile_p
    * row-local producer as long as the union stays convex */
   for (int v = 0; v < N && !o->no_chains; v++) {
     const fv_node *n = &g->nodes[v];
-    if (n->dead || !row_local(g, n)) continue;
+    if (n->dead || !row_local(g, n) || (o->can_band && !o->can_band(g, (int)(n - g->nodes), o->board))) continue;
     label[v] = v;
     for (int k = 0; k < n->num_inputs; k++) {
       int x = storage(g, n->inputs[k]);

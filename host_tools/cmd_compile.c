@@ -5,6 +5,7 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "../codegen/emit.h"
 #include "../codegen/lower_s8.h"
 #include "../codegen/planner.h"
 #include "commands.h"
@@ -196,7 +197,7 @@ int fv_cmd_compile(int argc, char **argv) {
   if (!wants_plan) return fv_compile_generate(argc, argv);  /* host_tools/generate.c */
   const char *path = NULL, *board_name = "xr2";
   int plan = 0;
-  fv_plan_config cfg = {.act_bytes = 1};
+  fv_plan_config cfg = {.act_bytes = 1, .can_band = fv_emit_can_band};  /* the chains fovea compile runs */
   fv_bind bind = {.height = 720, .width = 1280};
   for (int i = 1; i < argc; i++) {
     const char *arg = argv[i], *val = i + 1 < argc ? argv[i + 1] : NULL;

@@ -45,7 +45,9 @@ fv_status fv_generate(const fv_generate_opts *o, fv_generate_result *r, fv_error
   fv_model_plan mp;
   int planned = 0;
   if (!st) {
-    fv_plan_config cfg = {.act_bytes = 1, .elem_size = elem, .board = NULL};
+    /* the board's caches size the bands of fused chains (tiling.h) */
+    fv_plan_config cfg = {.act_bytes = 1, .elem_size = elem, .board = o->untiled ? NULL : o->board,
+                          .band_rows = o->band_rows, .can_band = fv_emit_can_band};
     st = fv_plan_model(g, &cfg, &mp, err);
     planned = !st;
   }
@@ -55,24 +57,26 @@ fv_status fv_generate(const fv_generate_opts *o, fv_generate_result *r, fv_error
     snprintf(name, sizeof name, "%s", base ? base + 1 : o->model_path);
     char *dot = strrchr(name, '.');
     if (dot) *dot = 0;
-    fv_emit_opts eo = {name, o->model_path, o->precision_name, o->board, o->board_cflags};
+    fv_emit_opts eo = {name, o->model_path, o->precision_name, o->board, o->board_cflags, &mp.tiles};
     /* every file into a sibling temporary directory, which then replaces
      * out_dir whole: a failed write never leaves the new model.c beside the old
      * weights.c, nor stale kernels of an earlier compile */
     fv_atomic_dir d;
     st = fv_atomic_dir_open(&d, o->out_dir, earlier_output, err);
     if (!st) {
-      st = fv_emit(g, &mp.untiled, &eo, d.tmp_path, err);
+      st = fv_emit(g, &mp.tiled, &eo, d.tmp_path, err);
       if (st) name_final(err, d.tmp_path, d.path), fv_atomic_dir_abort(&d);
       else st = fv_atomic_dir_commit(&d, err);
     }
   }
   if (!st && r) {
     memset(r, 0, sizeof *r);
-    r->arena_size = mp.untiled.arena_size;
-    r->lower_bound = mp.untiled.lower_bound;
-    r->state_size = mp.untiled.state_size;
-    r->layers = mp.untiled.num_steps;
+    r->arena_size = mp.tiled.arena_size;
+    r->lower_bound = mp.tiled.lower_bound;
+    r->state_size = mp.tiled.state_size;
+    r->layers = mp.tiled.num_steps;
+    r->untiled_arena_size = mp.untiled.arena_size;
+    r->chains = mp.tiles.num_chains;
     for (int n = 0; n < g->num_nodes; n++) r->macs += g->nodes[n].dead ? 0 : g->nodes[n].macs;
   }
   if (planned) fv_model_plan_free(&mp);
@@ -90,7 +94,10 @@ static const char *generate_usage =
     "  DIR is replaced whole, atomically, and must be new, empty or an earlier output of fovea compile.\n"
     "  --precision P  as fovea run; int8 and mixed need --qparams from fovea calibrate\n"
     "  --board B      board profile boards/B.mk (default host): compiler flags in the Makefile\n"
-    "  --size WxH     frame size the code is generated for (default 1280x720)\n";
+    "  --size WxH     frame size the code is generated for (default 1280x720)\n"
+    "  --untiled      run every layer on whole tensors (default: chains of row-local layers fused\n"
+    "                 over row bands sized to the board's caches, as --plan shows)\n"
+    "  --band-rows N  force bands of N rows on every chain (testing tile plans)\n";
 
 int fv_compile_generate(int argc, char **argv) {
   fv_generate_opts o = {.precision_name = "int8", .width = 1280, .height = 720};
@@ -105,7 +112,16 @@ int fv_compile_generate(int argc, char **argv) {
     else if (!strcmp(a, "--qparams") && v) qparams = argv[++i];
     else if (!strcmp(a, "--board") && v) board_name = argv[++i];
     else if (!strcmp(a, "-o") && v) o.out_dir = argv[++i];
-    else if (!strcmp(a, "--size") && v) {
+    else if (!strcmp(a, "--untiled")) o.untiled = 1;
+    else if (!strcmp(a, "--band-rows") && v) {
+      char *end;
+      long n = strtol(argv[++i], &end, 10);
+      if (*end || n < 1 || n > 1 << 20) {
+        fprintf(stderr, "fovea compile: --band-rows %s: expected a row count of at least 1\n", argv[i]);
+        return 2;
+      }
+      o.band_rows = (int)n;
+    } else if (!strcmp(a, "--size") && v) {
       if (fv_parse_size(argv[++i], &o.width, &o.height)) {
         fprintf(stderr, "fovea compile: --size %s: expected WxH, e.g. 1280x720\n", argv[i]);
         return 2;
@@ -139,8 +155,9 @@ int fv_compile_generate(int argc, char **argv) {
     return 1;
   }
   printf("%s: %s %s for %s at %lldx%lld: %d layers, %.3f GMAC/frame, arena %lld bytes (lower bound %lld, %.3fx), "
-         "state %lld bytes\n", o.out_dir, o.model_path, o.precision_name, board.name, (long long)o.width, (long long)o.height,
-         r.layers, (double)r.macs * 1e-9, (long long)r.arena_size, (long long)r.lower_bound,
-         r.lower_bound ? (double)r.arena_size / (double)r.lower_bound : 1.0, (long long)r.state_size);
+         "state %lld bytes; %d fused chain%s (untiled arena %lld bytes)\n", o.out_dir, o.model_path, o.precision_name,
+         board.name, (long long)o.width, (long long)o.height, r.layers, (double)r.macs * 1e-9, (long long)r.arena_size,
+         (long long)r.lower_bound, r.lower_bound ? (double)r.arena_size / (double)r.lower_bound : 1.0,
+         (long long)r.state_size, r.chains, r.chains == 1 ? "" : "s", (long long)r.untiled_arena_size);
   return 0;
 }

@@ -105,6 +105,22 @@ void fv_space_to_depth_ref(fv_shuffle_order order, int block, int c, int h, int 
 void fv_depth_to_space_ref(fv_shuffle_order order, int block, int c, int h, int w, size_t elem,
                            const void *x, void *y);  /* x: [c][h][w], y: [c/(b*b)][h*b][w*b] */
 
+/* Rows of a tensor that a buffer holds: rows [row0, row0 + rows) of every
+ * channel plane, the planes rows x width elements apart.  A whole tensor is
+ * {0, height}; a band buffer of a fused chain holds a few rows
+ * (docs/memory-planning.md).  Padding still follows the tensor's full height:
+ * a view changes where rows are, never what is computed. */
+typedef struct fv_rows_view {
+  int row0, rows;
+} fv_rows_view;
+
+/* Output rows [oy0, oy1) of the shuffles above, over views (h, w: x's size);
+ * x must hold the input rows they read. */
+void fv_space_to_depth_rows_ref(fv_shuffle_order order, int block, int c, int h, int w, size_t elem, const void *x,
+                                fv_rows_view xv, void *y, fv_rows_view yv, int oy0, int oy1);
+void fv_depth_to_space_rows_ref(fv_shuffle_order order, int block, int c, int h, int w, size_t elem, const void *x,
+                                fv_rows_view xv, void *y, fv_rows_view yv, int oy0, int oy1);
+
 /* Copies x (dims x_dims) into y at offset `offset` along `axis` of y_dims (4-D). */
 void fv_concat_part_ref(const void *x, const int64_t x_dims[4], int axis, int64_t offset,
                         void *y, const int64_t y_dims[4], size_t elem);

@@ -43,15 +43,6 @@ typedef enum fv_conv_isa {
 
 const char *fv_conv_isa_name(fv_conv_isa isa);
 
-/* Rows of a tensor that a buffer holds: rows [row0, row0 + rows) of every
- * channel plane, the planes rows x width elements apart.  A whole tensor is
- * {0, height}; a band buffer of a fused chain holds a few rows
- * (docs/memory-planning.md).  Padding still follows the tensor's full height:
- * a view changes where rows are, never what is computed. */
-typedef struct fv_rows_view {
-  int row0, rows;
-} fv_rows_view;
-
 /* --- int8 -------------------------------------------------------------------- */
 
 /* 0 if p is within what every variant handles exactly: K = in_c*k_h*k_w <=

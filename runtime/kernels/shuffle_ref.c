@@ -39,3 +39,38 @@ void fv_depth_to_space_ref(fv_shuffle_order order, int block, int c, int h, int 
                    xc + ((size_t)iy * w + ix) * elem, elem);
       }
 }
+
+void fv_space_to_depth_rows_ref(fv_shuffle_order order, int block, int c, int h, int w, size_t elem, const void *x,
+                                fv_rows_view xv, void *y, fv_rows_view yv, int oy0, int oy1) {
+  const int ow = w / block;
+  (void)h;
+  const char *xb = x;
+  char *yb = y;
+  for (int ic = 0; ic < c; ic++)
+    for (int by = 0; by < block; by++)
+      for (int bx = 0; bx < block; bx++) {
+        char *yc = yb + shuffled_channel(order, block, ic, c, by, bx) * yv.rows * ow * elem;
+        for (int oy = oy0; oy < oy1; oy++) {
+          const char *xr = xb + (((size_t)ic * xv.rows + (size_t)(oy * block + by - xv.row0)) * w + bx) * elem;
+          char *yr = yc + (size_t)(oy - yv.row0) * ow * elem;
+          for (int ox = 0; ox < ow; ox++) memcpy(yr + (size_t)ox * elem, xr + (size_t)ox * block * elem, elem);
+        }
+      }
+}
+
+void fv_depth_to_space_rows_ref(fv_shuffle_order order, int block, int c, int h, int w, size_t elem, const void *x,
+                                fv_rows_view xv, void *y, fv_rows_view yv, int oy0, int oy1) {
+  const int oc = c / (block * block), ow = w * block;
+  (void)h;
+  const char *xb = x;
+  char *yb = y;
+  for (int c_out = 0; c_out < oc; c_out++)
+    for (int oy = oy0; oy < oy1; oy++) {
+      const int iy = oy / block, by = oy % block;
+      char *yr = yb + ((size_t)c_out * yv.rows + (size_t)(oy - yv.row0)) * ow * elem;
+      for (int bx = 0; bx < block; bx++) {
+        const char *xr = xb + (shuffled_channel(order, block, c_out, oc, by, bx) * xv.rows + (size_t)(iy - xv.row0)) * w * elem;
+        for (int ix = 0; ix < w; ix++) memcpy(yr + ((size_t)ix * block + bx) * elem, xr + (size_t)ix * elem, elem);
+      }
+    }
+}

@@ -292,5 +292,61 @@ def random_models_int8_bit_exact():
             check_int8(path, fdir, tmp, h, w, boards)
 
 
+def compile_tiled(model, precision, qparams, tmp, h, w, tag, extra, board="host"):
+    d = os.path.join(tmp, f"gen_{precision}_{tag}")
+    args = [FOVEA, "compile", model, "--precision", precision, "--board", board, "--size", f"{w}x{h}", "-o", d] + extra
+    if qparams:
+        args += ["--qparams", qparams]
+    out = sh(args)
+    chains = int(out.split(" fused chain")[0].rsplit(" ", 1)[1])
+    return d, chains
+
+
+@test
+def tile_plans_equal_the_untiled_plan_bit_for_bit():
+    """Fused chains run band by band (band buffers, halo rows recomputed) give
+    the untiled code's outputs bit for bit: every zoo model, int8, fp16 and
+    fp32, bands of 1, 3 and 7 rows and the board's own choice, with a poisoned
+    arena and with 3 threads; under qemu a53 for int8.  At least one chain must
+    run in each model (else the test would compare the untiled code with itself)."""
+    for name in zoo_models():
+        model = os.path.join(ROOT, "models", name + ".onnx")
+        h, w = (34, 50) if name.startswith("deepfocus") else (48, 80)
+        with tempfile.TemporaryDirectory() as tmp:
+            fdir = os.path.join(tmp, "frames")
+            zoo_frames(name, fdir, h=h, w=w)
+            q = os.path.join(tmp, "q.fvq")
+            sh([FOVEA, "calibrate", model, "--frames", os.path.join(fdir, "*"), "-o", q])
+            for precision in ("int8", "fp16", "fp32"):
+                qp = q if precision == "int8" else None
+                base, chains = compile_tiled(model, precision, qp, tmp, h, w, "untiled", ["--untiled"])
+                assert chains == 0, f"{name} {precision}: --untiled planned {chains} chains"
+                build(base)
+                want = os.path.join(tmp, f"want_{precision}")
+                run_generated(base, os.path.join(fdir, "*"), want)
+                for rows in (1, 3, 7, None):
+                    tag = f"rows{rows}"
+                    d, chains = compile_tiled(model, precision, qp, tmp, h, w, tag, ["--band-rows", str(rows)] if rows else [])
+                    if rows:
+                        assert chains >= 1, f"{name} {precision}: no chain runs with bands of {rows} rows"
+                    binary = "model_run_poison" if rows == 3 else "model_run"
+                    build(d, target=binary)
+                    out = os.path.join(tmp, f"out_{precision}_{tag}")
+                    run_generated(d, os.path.join(fdir, "*"), out, binary=binary)
+                    assert_same_outputs(out, want, f"{name} {precision} bands of {rows or 'board'} rows ({chains} chains)")
+                    if rows == 7:
+                        sh(["make", "-s", "-C", d, "THREADS=3", "-B", "model_run_mt"])
+                        out_mt = os.path.join(tmp, f"out_mt_{precision}")
+                        run_generated(d, os.path.join(fdir, "*"), out_mt, binary="model_run_mt")
+                        assert_same_outputs(out_mt, want, f"{name} {precision} bands of 7 rows, 3 threads")
+                    shutil.rmtree(d)
+            if name in ("rdae8", "deepfocus") and not SANITIZE:  # the board's kernels: NEON, no dotprod
+                d, chains = compile_tiled(model, "int8", q, tmp, h, w, "a53", ["--band-rows", "3"], board="a53")
+                qemu = build(d, "a53")
+                out = os.path.join(tmp, "out_a53")
+                run_generated(d, os.path.join(fdir, "*"), out, qemu)
+                assert_same_outputs(out, os.path.join(tmp, "want_int8"), f"{name} int8 a53 bands of 3 rows ({chains} chains)")
+
+
 if __name__ == "__main__":
     fvtest.main()
