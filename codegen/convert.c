@@ -72,3 +72,48 @@ fv_status fv_graph_insert_conversions(fv_graph *g, fv_error *err) {
   free(order);
   return FV_OK;
 }
+
+fv_status fv_graph_insert_input_sanitize(fv_graph *g, fv_error *err) {
+  int *order = malloc(((size_t)g->num_nodes + (size_t)g->num_inputs + 1) * sizeof *order);
+  if (!order) return fv_fail(err, FV_ERR_NOMEM, "%s: out of memory", g->path);
+  int num_order = 0;
+  for (int i = 0; i < g->num_inputs; i++) {
+    const int t = g->inputs[i];
+    int state = 0;
+    for (int s = 0; s < g->num_states; s++) state |= g->states[s].input == t;
+    if (state || g->tensors[t].data || g->tensors[t].storage != FV_STORE_F32 || fv_graph_is_output(g, t)) continue;
+    char name[600];
+    snprintf(name, sizeof name, "%s.sanitized", g->tensors[t].name);
+    const int nt = fv_graph_add_tensor(g, name), nn = fv_graph_add_node(g, FV_OP_SANITIZE, name);
+    if (nt < 0 || nn < 0) {
+      free(order);
+      return fv_fail(err, FV_ERR_NOMEM, "%s: out of memory", g->path);
+    }
+    for (int n = 0; n < nn; n++)
+      for (int k = 0; k < g->nodes[n].num_inputs; k++)
+        if (g->nodes[n].inputs[k] == t) g->nodes[n].inputs[k] = nt;
+    fv_tensor *src = &g->tensors[t], *dst = &g->tensors[nt];
+    dst->rank = src->rank;
+    memcpy(dst->dims, src->dims, sizeof dst->dims);
+    dst->storage = FV_STORE_F32;
+    fv_node *c = &g->nodes[nn];
+    c->num_inputs = 1, c->inputs[0] = t;
+    c->num_outputs = 1, c->outputs[0] = nt;
+    c->precision = FV_STORE_F32;
+    order[num_order++] = nn;
+  }
+  const int added = num_order;
+  for (int n = 0; n < g->num_nodes - added; n++) order[num_order++] = n;
+  fv_node *nodes = malloc((size_t)g->cap_nodes * sizeof *nodes);
+  if (!nodes) {
+    free(order);
+    return fv_fail(err, FV_ERR_NOMEM, "%s: out of memory", g->path);
+  }
+  for (int i = 0; i < num_order; i++) nodes[i] = g->nodes[order[i]];
+  free(g->nodes);
+  g->nodes = nodes;
+  for (int i = 0; i < g->num_nodes; i++)
+    for (int k = 0; k < g->nodes[i].num_outputs && !g->nodes[i].dead; k++) g->tensors[g->nodes[i].outputs[k]].producer = i;
+  free(order);
+  return FV_OK;
+}

@@ -122,7 +122,10 @@ static void off_name(const fv_graph *g, int t, char *out, size_t size) {
 static const char *ctype(fv_storage s) { return s == FV_STORE_S8 ? "int8_t" : s == FV_STORE_F16 ? "uint16_t" : "float"; }
 static int elem_bytes(fv_storage s) { return s == FV_STORE_S8 ? 1 : s == FV_STORE_F16 ? 2 : 4; }
 
-/* Expression for tensor t's memory: a weight array or a typed pointer into the arena/state. */
+static int is_state_io(const fv_graph *g, int t);
+
+/* Expression for tensor t's memory: a weight array, a typed pointer into the
+ * arena or state, or a caller's input or output buffer. */
 static void buf_expr(const emitter *e, int t, char *out, size_t size) {
   const fv_tensor *ts = &e->g->tensors[t];
   if (ts->data) {
@@ -130,6 +133,16 @@ static void buf_expr(const emitter *e, int t, char *out, size_t size) {
     return;
   }
   int b = e->plan->tensor_buf[t];
+  if (b >= 0 && e->plan->bufs[b].region == FV_REGION_IO) {  /* the caller's buffer, read or written in place */
+    int k = 0;
+    for (int i = 0; i < e->g->num_inputs && e->g->inputs[i] != t; i++) k += !is_state_io(e->g, e->g->inputs[i]);
+    if (fv_graph_is_output(e->g, t)) {
+      k = 0;
+      for (int i = 0; i < e->g->num_outputs && e->g->outputs[i] != t; i++) k += !is_state_io(e->g, e->g->outputs[i]);
+      snprintf(out, size, "outputs[%d]", k);
+    } else snprintf(out, size, "((float *)inputs[%d])", k);
+    return;
+  }
   char off[96];
   off_name(e->g, t, off, sizeof off);
   const char *region = b >= 0 && e->plan->bufs[b].region == FV_REGION_STATE ? "S" : "A";
@@ -656,6 +669,10 @@ static fv_status emit_node(emitter *e, int ni, fv_error *err) {
   case FV_OP_IDENTITY:
     fprintf(c, "    memcpy(%s, %s, %lld);\n", y, x, (long long)(count * pad_or_elem));
     break;
+  case FV_OP_SANITIZE:
+    fprintf(c, "    fv_sanitize_f32_ref(%s, %lld, %s);\n", x, (long long)count, y);
+    e->used |= K_SANITIZE;
+    break;
   case FV_OP_CONVERT: {
     const fv_tensor *xt = &g->tensors[n->inputs[0]];
     char fb[40];
@@ -840,7 +857,7 @@ static int band_ok(const emitter *e, const fv_node *n) {
   case FV_OP_SPACE_TO_DEPTH: case FV_OP_DEPTH_TO_SPACE: return 1;
   case FV_OP_CONCAT:
     return n->attrs.axis + (4 - g->tensors[n->outputs[0]].rank) == 1 && !(s8 && !n->s8);
-  case FV_OP_CONVERT: case FV_OP_IDENTITY: break;
+  case FV_OP_CONVERT: case FV_OP_IDENTITY: case FV_OP_SANITIZE: break;
   default:
     if (n->op == FV_OP_BATCHNORM || n->op == FV_OP_MAXPOOL || n->op == FV_OP_AVGPOOL || n->op == FV_OP_RESIZE ||
         n->op == FV_OP_UPSAMPLE || n->op == FV_OP_PAD || n->op == FV_OP_SLICE)
@@ -886,7 +903,10 @@ static void emit_band_eltwise(emitter *e, int ni, const fv_tile_chain *ch) {
   fprintf(c, "      const size_t count = (size_t)(%s - %s) * %lld;\n      for (int ch = 0; ch < %lld; ch++) {\n", R1, R0, y.width, y.chans);
   const fv_tensor *xt = &g->tensors[n->inputs[0]], *yt = &g->tensors[n->outputs[0]];
   const int sa = a.step ? 1 : 0, sb = b.step ? 1 : 0;
-  if (n->op == FV_OP_CONVERT || n->op == FV_OP_IDENTITY) {
+  if (n->op == FV_OP_SANITIZE) {
+    fprintf(c, "        fv_sanitize_f32_ref(%s, count, %s);\n", ap, yp);
+    e->used |= K_SANITIZE;
+  } else if (n->op == FV_OP_CONVERT || n->op == FV_OP_IDENTITY) {
     if (n->op == FV_OP_IDENTITY) fprintf(c, "        memcpy(%s, %s, count * %d);\n", yp, ap, elem_bytes(yt->storage));
     else if (xt->storage == FV_STORE_F16 || yt->storage == FV_STORE_F16) {
       fputs("    ", c);
@@ -1008,7 +1028,8 @@ static fv_status emit_band_node(emitter *e, int ni, const fv_tile_chain *ch, fv_
       const fv_mul_s8_params *p = &n->s8->mul;
       fprintf(c, "      static const fv_mul_s8_params p = {%d, %d, %d, {%d, %d}, %d, %d};\n", p->a_zp, p->b_zp, p->out_zp, p->rq.m,
               p->rq.n, p->out_min, p->out_max);
-    } else if (!s8 && n->op != FV_OP_CONVERT && n->op != FV_OP_IDENTITY && !(n->num_inputs > 1 && n->inputs[1] >= 0 && n->op != FV_OP_CLIP)) {
+    } else if (!s8 && n->op != FV_OP_CONVERT && n->op != FV_OP_IDENTITY && n->op != FV_OP_SANITIZE &&
+               !(n->num_inputs > 1 && n->inputs[1] >= 0 && n->op != FV_OP_CLIP)) {
       fv_activation a = fv_node_activation(n);
       if (n->op == FV_OP_FLOOR) a.op = FV_UNARY_FLOOR;
       fprintf(c, "      static const fv_activation act = {%d, ", (int)a.op);
@@ -1358,6 +1379,10 @@ fv_status fv_emit(const fv_graph *g, const fv_mem_plan *plan, const fv_emit_opts
       k++;
       continue;
     }
+    if (plan->bufs[plan->tensor_buf[t]].region == FV_REGION_IO) {  /* read in place (its Sanitize node) */
+      k++;
+      continue;
+    }
     buf_expr(&e, t, expr, sizeof expr);
     if (g->tensors[t].storage != FV_STORE_F32) {  /* lowering keeps the interface float32 */
       st = fv_fail(err, FV_ERR_ARG, "%s: graph input \"%s\" is not stored as float32", g->path, g->tensors[t].name);
@@ -1392,6 +1417,10 @@ fv_status fv_emit(const fv_graph *g, const fv_mem_plan *plan, const fv_emit_opts
     if (is_state_io(g, t)) continue;
     outs[nout++] = t;
     char expr[160], fb[40];
+    if (plan->tensor_buf[t] >= 0 && plan->bufs[plan->tensor_buf[t]].region == FV_REGION_IO) {  /* written in place */
+      k++;
+      continue;
+    }
     buf_expr(&e, t, expr, sizeof expr);
     const fv_tensor *ts = &g->tensors[t];
     if (ts->storage == FV_STORE_S8)

@@ -50,6 +50,11 @@ fv_status fv_graph_lower_s8(fv_graph *g, fv_error *err);
  * tensors in its own precision and the planner sees every buffer. */
 fv_status fv_graph_insert_conversions(fv_graph *g, fv_error *err);
 
+/* Makes the sanitising of each float graph input (not state) a Sanitize node
+ * ahead of its consumers, so that generated code can read the caller's input
+ * buffers in place and fuse the clamp into the first chain. */
+fv_status fv_graph_insert_input_sanitize(fv_graph *g, fv_error *err);
+
 /* int8 scale and zero point for a float range (widened to contain 0). */
 void fv_qparams_from_range(float lo, float hi, float *scale, int32_t *zero_point);
 /* M as (m, n); FV_ERR_UNSUPPORTED when M >= 2^30 or not finite. */

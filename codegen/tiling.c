@@ -27,7 +27,7 @@ static int is_unary(const fv_node *n) {
   switch (n->op) {
   case FV_OP_RELU: case FV_OP_LEAKY_RELU: case FV_OP_ELU: case FV_OP_TANH: case FV_OP_SIGMOID:
   case FV_OP_CLIP: case FV_OP_LOG: case FV_OP_EXP: case FV_OP_ABS: case FV_OP_SQRT: case FV_OP_NEG:
-  case FV_OP_FLOOR: case FV_OP_IDENTITY: case FV_OP_CONVERT: return 1;
+  case FV_OP_FLOOR: case FV_OP_IDENTITY: case FV_OP_CONVERT: case FV_OP_SANITIZE: return 1;
   case FV_OP_POW: return n->num_inputs == 1;
   default: return 0;
   }

@@ -38,6 +38,15 @@ fv_status fv_generate(const fv_generate_opts *o, fv_generate_result *r, fv_error
   fv_graph *g = &m.graph;
   st = fv_host_model_prepare_as(&m, &bind, &o->precision, err);
   if (!st) st = fv_graph_insert_conversions(g, err);
+  if (!st) st = fv_graph_insert_input_sanitize(g, err);
+  /* the caller's input and output buffers are read and written in place
+   * when the outputs are float32 (else they are converted on the way out) */
+  int io_caller = 1;
+  for (int i = 0; !st && i < g->num_outputs; i++) {
+    int state = 0;
+    for (int k = 0; k < g->num_states; k++) state |= g->states[k].output == g->outputs[i];
+    io_caller &= state || g->tensors[fv_graph_storage(g, g->outputs[i])].storage == FV_STORE_F32;
+  }
   int *elem = st ? NULL : malloc(((size_t)g->num_tensors + 1) * sizeof *elem);
   if (!st && !elem) st = fv_fail(err, FV_ERR_NOMEM, "out of memory");
   /* int8 tensors take a byte, fp16 two (binary16 bit patterns), fp32 four */
@@ -47,7 +56,7 @@ fv_status fv_generate(const fv_generate_opts *o, fv_generate_result *r, fv_error
   if (!st) {
     /* the board's caches size the bands of fused chains (tiling.h) */
     fv_plan_config cfg = {.act_bytes = 1, .elem_size = elem, .board = o->untiled ? NULL : o->board,
-                          .band_rows = o->band_rows, .can_band = fv_emit_can_band};
+                          .band_rows = o->band_rows, .can_band = fv_emit_can_band, .io_caller = io_caller};
     st = fv_plan_model(g, &cfg, &mp, err);
     planned = !st;
   }
