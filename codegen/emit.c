@@ -10,6 +10,7 @@
 #include <sys/stat.h>
 
 #include "../runtime/kernels/conv2d_s8.h"
+#include "../runtime/kernels/ukernels.h"
 #include "embedded.h"
 #include "fovea/fp16.h"
 #include "emit.h"
@@ -319,6 +320,14 @@ static void emit_constants(emitter *e, int ni, char *emitted) {
         snprintf(name, sizeof name, "n%d_const%d", ni, k);
         emit_array(e, name, A_S8, s->consts[k], fv_tensor_count(&g->tensors[n->inputs[k]]));
       }
+    for (int k = 0; n->op == FV_OP_CONCAT && k < n->num_inputs; k++) {
+      if (s->in_copy[k]) continue;
+      int8_t table[256];  /* the requantization of each int8 value: built here, not every frame */
+      for (int q = -128; q < 128; q++)
+        table[q + 128] = fv_requantize_s8_entry(q, g->tensors[n->inputs[k]].q.zero_point, s->in_rq[k], g->tensors[n->outputs[0]].q.zero_point);
+      snprintf(name, sizeof name, "n%d_cat%d", ni, k);
+      emit_array(e, name, A_S8, table, 256);
+    }
     if (s->rq_by_count) {
       snprintf(name, sizeof name, "n%d_rq_count", ni);
       emit_array(e, name, A_RQ, s->rq_by_count, (int64_t)n->attrs.kernel[0] * n->attrs.kernel[1]);
@@ -379,6 +388,12 @@ static void emit_constants(emitter *e, int ni, char *emitted) {
 static void emit_dims(emitter *e, const char *name, const int64_t d[4]) {
   fprintf(e->c, "  static const int64_t %s[4] = {%lld, %lld, %lld, %lld};\n", name, (long long)d[0], (long long)d[1],
           (long long)d[2], (long long)d[3]);
+}
+
+static void emit_binary_dims(emitter *e, const int64_t a[4], const int64_t b[4], const int64_t y[4]) {
+  emit_dims(e, "ad", a);
+  emit_dims(e, "bd", b);
+  emit_dims(e, "yd", y);
 }
 
 static void conv_geom(FILE *f, const fv_graph *g, const fv_node *n) {
@@ -620,10 +635,9 @@ static fv_status emit_node(emitter *e, int ni, fv_error *err) {
         if (yd[0] != 1 || axis != 1)
           return fv_fail(err, FV_ERR_UNSUPPORTED, "%s: node \"%s\": int8 Concat with rescaling only along channels",
                          g->path, n->name);
-        const fv_tensor *it = &g->tensors[n->inputs[k]];
-        fprintf(c, "    {\n      const uk_call u = {.kind = UK_REQUANT, .x = %s, .y = %s + %lld, .zp0 = %d, .zp1 = %d, .rq = {%d, %d}};\n"
-                   "      run_uk(ctx, &u, %lld, UK_GRAIN);\n    }\n", xk, y, (long long)(off * inner), it->q.zero_point, yt->q.zero_point,
-                n->s8->in_rq[k].m, n->s8->in_rq[k].n, (long long)fv_tensor_count(it));
+        fprintf(c, "    {\n      const uk_call u = {.kind = UK_LUT, .p = n%d_cat%d, .x = %s, .y = %s + %lld};\n"
+                   "      run_uk(ctx, &u, %lld, UK_GRAIN);\n    }\n", ni, k, xk, y, (long long)(off * inner),
+                (long long)fv_tensor_count(&g->tensors[n->inputs[k]]));
         e->used |= K_UK_REQUANT;
       } else {
         snprintf(dn, sizeof dn, "d%d", k);
@@ -700,10 +714,7 @@ static fv_status emit_node(emitter *e, int ni, fv_error *err) {
     break;
   }
   case FV_OP_ADD: case FV_OP_SUB: case FV_OP_MUL: case FV_OP_DIV: case FV_OP_MAX: case FV_OP_MIN:
-  binary:
-    emit_dims(e, "ad", xd);
-    emit_dims(e, "bd", bd);
-    emit_dims(e, "yd", yd);
+  binary:  /* ad, bd, yd: the operands' dims, declared only for the reference kernels that take them */
     if (s8) {
       char a8[160], b8[160];
       for (int k = 0; k < 2; k++) {
@@ -720,16 +731,21 @@ static fv_status emit_node(emitter *e, int ni, fv_error *err) {
           fprintf(c, "    const uk_call u = {.kind = UK_ADD, .p = &p, .x = %s, .sa = %d, .b = %s, .sb = %d, .y = %s};\n"
                      "    run_uk(ctx, &u, %lld, UK_GRAIN);\n", a8, sa, b8, sb, y, (long long)count);
           e->used |= K_UK_ADD;
-        } else fprintf(c, "    fv_add_s8_ref(&p, %s, ad, %s, bd, %s, yd);\n", a8, b8, y), e->used |= K_ELTWISE_S8;
+        } else {
+          emit_binary_dims(e, xd, bd, yd);
+          fprintf(c, "    fv_add_s8_ref(&p, %s, ad, %s, bd, %s, yd);\n", a8, b8, y), e->used |= K_ELTWISE_S8;
+        }
       } else {
         const fv_mul_s8_params *p = &n->s8->mul;
         fprintf(c, "    static const fv_mul_s8_params p = {%d, %d, %d, {%d, %d}, %d, %d};\n", p->a_zp, p->b_zp, p->out_zp,
                 p->rq.m, p->rq.n, p->out_min, p->out_max);
+        emit_binary_dims(e, xd, bd, yd);
         fprintf(c, "    fv_mul_s8_ref(&p, %s, ad, %s, bd, %s, yd);\n", a8, b8, y);
         e->used |= K_ELTWISE_S8;
       }
     } else {
       if (n->precision == FV_STORE_F16) {
+        emit_binary_dims(e, xd, bd, yd);
         fprintf(c, "    fv_binary_%s_ref(%s, %s, ad, %s, bd, %s, yd);\n", n->precision == FV_STORE_F16 ? "f16" : "f32",
                 binary_name(n->op), x, b, y);
         e->used |= K_BINARY_F32;
@@ -748,6 +764,7 @@ static fv_status emit_node(emitter *e, int ni, fv_error *err) {
                      "    run_uk(ctx, &u, %lld, UK_GRAIN);\n", binary_name(n->op), x, sa, b, sb, y, (long long)count);
           e->used |= K_UK_BINARY;
         } else {
+          emit_binary_dims(e, xd, bd, yd);
           fprintf(c, "    fv_binary_f32_ref(%s, %s, ad, %s, bd, %s, yd);\n", binary_name(n->op), x, b, y);
           e->used |= K_BINARY_F32;
         }
@@ -1008,10 +1025,8 @@ static fv_status emit_band_node(emitter *e, int ni, const fv_tile_chain *ch, fv_
       band_ptr(&xi, "ch", R0, xp, sizeof xp);
       fprintf(c, "      for (int ch = 0; ch < %lld; ch++) {\n", xi.chans);
       if (s8 && !n->s8->in_copy[i]) {
-        const fv_tensor *it = &g->tensors[n->inputs[i]];
-        fprintf(c, "        const uk_call u = {.kind = UK_REQUANT, .x = %s, .y = %s, .zp0 = %d, .zp1 = %d, .rq = {%d, %d}};\n"
-                   "        run_uk(ctx, &u, count, UK_GRAIN);\n", xp, yp, it->q.zero_point, g->tensors[n->outputs[0]].q.zero_point,
-                n->s8->in_rq[i].m, n->s8->in_rq[i].n);
+        fprintf(c, "        const uk_call u = {.kind = UK_LUT, .p = n%d_cat%d, .x = %s, .y = %s};\n"
+                   "        run_uk(ctx, &u, count, UK_GRAIN);\n", ni, i, xp, yp);
         e->used |= K_UK_REQUANT;
       } else fprintf(c, "        memcpy(%s, %s, count * %d);\n", yp, xp, elem_bytes(n->precision));
       fputs("      }\n", c);

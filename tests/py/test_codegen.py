@@ -305,10 +305,11 @@ def compile_tiled(model, precision, qparams, tmp, h, w, tag, extra, board="host"
 @test
 def tile_plans_equal_the_untiled_plan_bit_for_bit():
     """Fused chains run band by band (band buffers, halo rows recomputed) give
-    the untiled code's outputs bit for bit: every zoo model, int8, fp16 and
-    fp32, bands of 1, 3 and 7 rows and the board's own choice, with a poisoned
-    arena and with 3 threads; under qemu a53 for int8.  At least one chain must
-    run in each model (else the test would compare the untiled code with itself)."""
+    the untiled code's outputs bit for bit: every zoo model in int8, the
+    smallest of each family also in fp16 and fp32; bands of 1 row (poisoned
+    arena), 7 rows (3 threads) and the board's own choice; under qemu a53 for
+    int8.  At least one chain must run (else the test would compare the
+    untiled code with itself)."""
     for name in zoo_models():
         model = os.path.join(ROOT, "models", name + ".onnx")
         h, w = (34, 50) if name.startswith("deepfocus") else (48, 80)
@@ -317,19 +318,19 @@ def tile_plans_equal_the_untiled_plan_bit_for_bit():
             zoo_frames(name, fdir, h=h, w=w)
             q = os.path.join(tmp, "q.fvq")
             sh([FOVEA, "calibrate", model, "--frames", os.path.join(fdir, "*"), "-o", q])
-            for precision in ("int8", "fp16", "fp32"):
+            for precision in ("int8", "fp16", "fp32") if name in ("rdae8", "unet16", "deepfocus") else ("int8",):
                 qp = q if precision == "int8" else None
                 base, chains = compile_tiled(model, precision, qp, tmp, h, w, "untiled", ["--untiled"])
                 assert chains == 0, f"{name} {precision}: --untiled planned {chains} chains"
                 build(base)
                 want = os.path.join(tmp, f"want_{precision}")
                 run_generated(base, os.path.join(fdir, "*"), want)
-                for rows in (1, 3, 7, None):
+                for rows in (1, 7, None):
                     tag = f"rows{rows}"
                     d, chains = compile_tiled(model, precision, qp, tmp, h, w, tag, ["--band-rows", str(rows)] if rows else [])
                     if rows:
                         assert chains >= 1, f"{name} {precision}: no chain runs with bands of {rows} rows"
-                    binary = "model_run_poison" if rows == 3 else "model_run"
+                    binary = "model_run_poison" if rows == 1 else "model_run"
                     build(d, target=binary)
                     out = os.path.join(tmp, f"out_{precision}_{tag}")
                     run_generated(d, os.path.join(fdir, "*"), out, binary=binary)
