@@ -67,7 +67,10 @@ runtime: $(RUNTIME_LIB)
 deps:
 	@scripts/deps.sh core
 
-$(OUT)/gen/onnx.pb-c.c $(OUT)/gen/onnx.pb-c.h: $(ONNX_PROTO)
+# one protoc-c run writes both files: listing them as two targets of one rule
+# would let make -j run it twice at once, each clobbering the other's output
+$(OUT)/gen/onnx.pb-c.h: $(OUT)/gen/onnx.pb-c.c ;
+$(OUT)/gen/onnx.pb-c.c: $(ONNX_PROTO)
 	@mkdir -p $(OUT)/gen
 	cp $(ONNX_PROTO) $(OUT)/gen/onnx.proto
 	cd $(OUT)/gen && protoc-c --c_out=. onnx.proto

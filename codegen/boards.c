@@ -122,6 +122,23 @@ static fv_status load_path(const char *path, const char *name, fv_board *b, fv_e
   return st;
 }
 
+int fv_find_repo_file(const char *rel, char *path, size_t size) {
+  if ((size_t)snprintf(path, size, "%s", rel) < size && access(path, R_OK) == 0) return 1;
+  /* next to the binary: walk up from its directory */
+  char exe[PATH_MAX];
+  ssize_t n = readlink("/proc/self/exe", exe, sizeof exe - 1);
+  if (n <= 0) return 0;
+  exe[n] = 0;
+  for (int up = 0; up < 5; up++) {
+    char *slash = strrchr(exe, '/');
+    if (!slash) break;
+    *slash = 0;
+    if ((size_t)snprintf(path, size, "%s/%s", exe, rel) >= size) break;
+    if (access(path, R_OK) == 0) return 1;
+  }
+  return 0;
+}
+
 fv_status fv_board_load(const char *name, fv_board *b, fv_error *err) {
   size_t len = strlen(name);
   if (len > 3 && !strcmp(name + len - 3, ".mk")) {
@@ -137,21 +154,9 @@ fv_status fv_board_load(const char *name, fv_board *b, fv_error *err) {
     snprintf(path, sizeof path, "%s/%s.mk", env, name);
     if (access(path, R_OK) == 0) return load_path(path, name, b, err);
   }
-  snprintf(path, sizeof path, "boards/%s.mk", name);
-  if (access(path, R_OK) == 0) return load_path(path, name, b, err);
-  /* next to the binary: walk up from its directory */
-  char exe[PATH_MAX];
-  ssize_t n = readlink("/proc/self/exe", exe, sizeof exe - 1);
-  if (n > 0) {
-    exe[n] = 0;
-    for (int up = 0; up < 5; up++) {
-      char *slash = strrchr(exe, '/');
-      if (!slash) break;
-      *slash = 0;
-      snprintf(path, sizeof path, "%s/boards/%s.mk", exe, name);
-      if (access(path, R_OK) == 0) return load_path(path, name, b, err);
-    }
-  }
+  char rel[80];
+  snprintf(rel, sizeof rel, "boards/%s.mk", name);
+  if (fv_find_repo_file(rel, path, sizeof path)) return load_path(path, name, b, err);
   return fv_fail(err, FV_ERR_IO, "board '%s': no boards/%s.mk (looked in $FOVEA_BOARDS, ./boards and above the binary)",
                  name, name);
 }

@@ -28,4 +28,9 @@ fv_status fv_board_parse(const char *text, const char *name, const char *what, f
  * two levels below the repository root). */
 fv_status fv_board_load(const char *name, fv_board *b, fv_error *err);
 
+/* A file of the repository (boards/, budgets/): rel under the working
+ * directory, else under the binary's directory or up to five above it.
+ * Returns 1 with its path written, else 0. */
+int fv_find_repo_file(const char *rel, char *path, size_t size);
+
 #endif

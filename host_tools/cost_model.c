@@ -840,20 +840,7 @@ fv_status fv_budgets_default_path(char *path, size_t size, fv_error *err) {
     snprintf(path, size, "%s", env);
     return FV_OK;
   }
-  snprintf(path, size, "budgets/budgets.txt");
-  if (access(path, R_OK) == 0) return FV_OK;
-  char exe[PATH_MAX];
-  ssize_t n = readlink("/proc/self/exe", exe, sizeof exe - 1);
-  if (n > 0) {
-    exe[n] = 0;
-    for (int up = 0; up < 5; up++) {
-      char *slash = strrchr(exe, '/');
-      if (!slash) break;
-      *slash = 0;
-      if ((size_t)snprintf(path, size, "%s/budgets/budgets.txt", exe) >= size) break;
-      if (access(path, R_OK) == 0) return FV_OK;
-    }
-  }
+  if (fv_find_repo_file("budgets/budgets.txt", path, size)) return FV_OK;
   return fv_fail(err, FV_ERR_IO, "no budgets file (looked at $FOVEA_BUDGETS, ./budgets/budgets.txt and above the binary; "
                                  "give --budgets FILE)");
 }
