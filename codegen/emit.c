@@ -517,6 +517,30 @@ static void emit_layer_comment(const emitter *e, const fv_node *n, const char *i
   fputs(" */\n", e->c);
 }
 
+/* `static const fv_activation act` of a unary layer. */
+static void emit_act_decl(emitter *e, const fv_node *n, const char *indent) {
+  fv_activation a = fv_node_activation(n);
+  if (n->op == FV_OP_FLOOR) a.op = FV_UNARY_FLOOR;
+  fprintf(e->c, "%sstatic const fv_activation act = {%d, ", indent, (int)a.op);
+  print_float(e->c, a.alpha);
+  fputs(", ", e->c);
+  print_float(e->c, a.beta);
+  fputs("};\n", e->c);
+}
+
+/* `static const ... p`: an int8 Add/Sub or Mul/Div's parameters. */
+static void emit_s8_binary_params(emitter *e, const fv_node *n, const char *indent) {
+  if (n->op == FV_OP_ADD || n->op == FV_OP_SUB) {
+    const fv_add_s8_params *p = &n->s8->add;
+    fprintf(e->c, "%sstatic const fv_add_s8_params p = {%d, %d, %d, %d, %d, %d, %d, %d};\n", indent, p->a_zp, p->b_zp,
+            p->out_zp, p->ka, p->kb, p->n, p->out_min, p->out_max);
+  } else {
+    const fv_mul_s8_params *p = &n->s8->mul;
+    fprintf(e->c, "%sstatic const fv_mul_s8_params p = {%d, %d, %d, {%d, %d}, %d, %d};\n", indent, p->a_zp, p->b_zp,
+            p->out_zp, p->rq.m, p->rq.n, p->out_min, p->out_max);
+  }
+}
+
 static fv_status emit_node(emitter *e, int ni, fv_error *err) {
   const fv_graph *g = e->g;
   const fv_node *n = &g->nodes[ni];
@@ -722,10 +746,8 @@ static fv_status emit_node(emitter *e, int ni, fv_error *err) {
         if (n->s8->consts[k]) snprintf(dst, sizeof a8, "n%d_const%d", ni, k);
         else buf_expr(e, n->inputs[k], dst, sizeof a8);
       }
+      emit_s8_binary_params(e, n, "    ");
       if (n->op == FV_OP_ADD || n->op == FV_OP_SUB) {
-        const fv_add_s8_params *p = &n->s8->add;
-        fprintf(c, "    static const fv_add_s8_params p = {%d, %d, %d, %d, %d, %d, %d, %d};\n", p->a_zp, p->b_zp, p->out_zp,
-                p->ka, p->kb, p->n, p->out_min, p->out_max);
         const int sa = uk_step(xd, yd), sb = uk_step(bd, yd);
         if (sa >= 0 && sb >= 0) {
           fprintf(c, "    const uk_call u = {.kind = UK_ADD, .p = &p, .x = %s, .sa = %d, .b = %s, .sb = %d, .y = %s};\n"
@@ -736,9 +758,6 @@ static fv_status emit_node(emitter *e, int ni, fv_error *err) {
           fprintf(c, "    fv_add_s8_ref(&p, %s, ad, %s, bd, %s, yd);\n", a8, b8, y), e->used |= K_ELTWISE_S8;
         }
       } else {
-        const fv_mul_s8_params *p = &n->s8->mul;
-        fprintf(c, "    static const fv_mul_s8_params p = {%d, %d, %d, {%d, %d}, %d, %d};\n", p->a_zp, p->b_zp, p->out_zp,
-                p->rq.m, p->rq.n, p->out_min, p->out_max);
         emit_binary_dims(e, xd, bd, yd);
         fprintf(c, "    fv_mul_s8_ref(&p, %s, ad, %s, bd, %s, yd);\n", a8, b8, y);
         e->used |= K_ELTWISE_S8;
@@ -780,18 +799,12 @@ static fv_status emit_node(emitter *e, int ni, fv_error *err) {
               x, y, (long long)count);
       e->used |= K_UK_REQUANT;
     } else {
-      fv_activation a = fv_node_activation(n);
-      if (n->op == FV_OP_FLOOR) a.op = FV_UNARY_FLOOR;
-      fprintf(c, "    static const fv_activation act = {%d, ", (int)a.op);
-      print_float(c, a.alpha);
-      fputs(", ", c);
-      print_float(c, a.beta);
+      emit_act_decl(e, n, "    ");
       if (n->precision == FV_STORE_F16) {
-        fprintf(c, "};\n    fv_unary_%s_ref(act, %s, %s, %lld);\n", n->precision == FV_STORE_F16 ? "f16" : "f32", x, y,
-                (long long)count);
+        fprintf(c, "    fv_unary_f16_ref(act, %s, %s, %lld);\n", x, y, (long long)count);
         e->used |= K_UNARY_F32;
       } else {
-        fprintf(c, "};\n    const uk_call u = {.kind = UK_UNARY, .act = act, .x = %s, .y = %s};\n    run_uk(ctx, &u, %lld, UK_GRAIN);\n", x,
+        fprintf(c, "    const uk_call u = {.kind = UK_UNARY, .act = act, .x = %s, .y = %s};\n    run_uk(ctx, &u, %lld, UK_GRAIN);\n", x,
                 y, (long long)count);
         e->used |= K_UK_BINARY;
       }
@@ -861,8 +874,8 @@ static void band_ptr(const bview *v, const char *chan, const char *row, char *ou
  * node run layer by layer (fv_plan_config.can_band). */
 static int band_ok(const emitter *e, const fv_node *n) {
   const fv_graph *g = e->g;
-  for (int i = 0; i < g->num_states; i++)
-    if (g->states[i].output == n->outputs[0]) return 0;  /* the hold scheme is not emitted */
+  for (int i = 0; i < g->num_states; i++)  /* a state output: convolutions only (emit_held_rows) */
+    if (g->states[i].output == n->outputs[0] && n->op != FV_OP_CONV) return 0;
   const int s8 = n->precision == FV_STORE_S8 && n->op != FV_OP_CONVERT;
   int64_t yd[4];
   dims4(g, n->outputs[0], yd);
@@ -966,6 +979,51 @@ static void emit_band_eltwise(emitter *e, int ni, const fv_tile_chain *ch) {
   fputs("      }\n", c);
 }
 
+/* The hold scheme (planner.h): a state output written into the slot its
+ * input shares, while later bands still read rows of that input.  Band b
+ * writes its share's rows [s0, held) into the slot and holds [held, s1) back
+ * in the HOLD buffer, which band b + 1 commits once it has read the input. */
+static int hold_buf(const emitter *e, int t) {
+  const int b = e->plan->tensor_buf[t];
+  return b >= 0 ? e->plan->bufs[b].hold : -1;
+}
+
+static int held_from(const fv_tile_chain *ch, int kin, int kout, int b) {
+  const int N = ch->num_bands, T = ch->num_tensors;
+  int p0, p1;
+  fv_tile_share(ch->tensors[kout].height, N, b, &p0, &p1);
+  int first_later = p1;
+  for (int j = b + 1; j < N; j++) {
+    const size_t i = (size_t)j * T + kin;
+    if (ch->row0[i] < ch->row1[i] && ch->row0[i] < first_later) first_later = ch->row0[i];
+  }
+  return first_later > p0 ? first_later : p0;
+}
+
+static int state_input_of(const fv_graph *g, int out) {
+  for (int i = 0; i < g->num_states; i++)
+    if (g->states[i].output == out) return g->states[i].input;
+  return -1;
+}
+
+/* Commits the rows band `b` (an expression) held back: "held_T<t>[b]" up to its share's end. */
+static void emit_commit_held(emitter *e, const fv_tile_chain *ch, int t, const char *b) {
+  const fv_graph *g = e->g;
+  const fv_mem_buf *hb = &e->plan->bufs[hold_buf(e, t)];
+  int64_t d[4];
+  dims4(g, t, d);
+  char slot[160], hoff[96];
+  buf_expr(e, t, slot, sizeof slot);
+  band_off_name(g, t, hoff, sizeof hoff);
+  const int H = (int)d[2], N = ch->num_bands;
+  fprintf(e->c, "      {\n        const int h0 = held_T%d[%s], h1 = (int)((int64_t)(%s + 1) * %d / %d);\n"
+                "        for (int ch = 0; ch < %lld; ch++)\n"
+                "          memcpy(%s + (size_t)ch * %lld + (size_t)h0 * %lld, (%s *)(A + OFFH%s) + (size_t)ch * %lld,\n"
+                "                 (size_t)(h1 - h0) * %lld * %d);\n      }\n",
+          t, b, b, H, N, (long long)d[1], slot, (long long)(H * d[3]), (long long)d[3], ctype(g->tensors[t].storage), hoff + 4,
+          (long long)hb->rows * d[3], (long long)d[3], elem_bytes(g->tensors[t].storage));
+}
+
 /* Node ni of chain ch, for the rows of its output that band `band` computes. */
 static fv_status emit_band_node(emitter *e, int ni, const fv_tile_chain *ch, fv_error *err) {
   const fv_graph *g = e->g;
@@ -995,6 +1053,19 @@ static fv_status emit_band_node(emitter *e, int ni, const fv_tile_chain *ch, fv_
       conv_geom(c, g, n);
       fputs(";\n", c);
       e->used |= n->precision == FV_STORE_F16 ? K_CONV_F16_FAST : K_CONV_F32_FAST;
+    }
+    if (hold_buf(e, n->outputs[0]) >= 0 && ch->tensors[k].kind == FV_TILE_FULL_OUT) {  /* into the slot, the rest held */
+      const int t = n->outputs[0];
+      char hoff[96];
+      band_off_name(g, t, hoff, sizeof hoff);
+      fputs("      if (band > 0) {  /* the previous band's held rows: this band has read the state input */\n", c);
+      emit_commit_held(e, ch, t, "band - 1");
+      fprintf(c, "      }\n      run_conv_%s(ctx, %s, &p, n%d_packed, %s, (fv_rows_view){%s, %lld}, %s, FV_WHOLE(%lld), r[%d], held_T%d[band]);\n"
+                 "      run_conv_%s(ctx, %s, &p, n%d_packed, %s, (fv_rows_view){%s, %lld}, (%s *)(A + OFFH%s),\n"
+                 "                  (fv_rows_view){held_T%d[band], %d}, held_T%d[band], r[%d]);\n",
+              dt, isa_enum(isa), ni, x.ptr, x.row0, x.rows, y.ptr, y.rows, 2 * k, t, dt, isa_enum(isa), ni, x.ptr, x.row0, x.rows,
+              ctype(g->tensors[t].storage), hoff + 4, t, e->plan->bufs[hold_buf(e, t)].rows, t, 2 * k + 1);
+      break;
     }
     fprintf(c, "      run_conv_%s(ctx, %s, &p, n%d_packed, %s, (fv_rows_view){%s, %lld}, %s, (fv_rows_view){%s, %lld}, r[%d], r[%d]);\n",
             dt, isa_enum(isa), ni, x.ptr, x.row0, x.rows, y.ptr, y.row0, y.rows, 2 * k, 2 * k + 1);
@@ -1035,24 +1106,11 @@ static fv_status emit_band_node(emitter *e, int ni, const fv_tile_chain *ch, fv_
     break;
   }
   default:
-    if (s8 && (n->op == FV_OP_ADD || n->op == FV_OP_SUB)) {
-      const fv_add_s8_params *p = &n->s8->add;
-      fprintf(c, "      static const fv_add_s8_params p = {%d, %d, %d, %d, %d, %d, %d, %d};\n", p->a_zp, p->b_zp, p->out_zp, p->ka,
-              p->kb, p->n, p->out_min, p->out_max);
-    } else if (s8 && (n->op == FV_OP_MUL || n->op == FV_OP_DIV)) {
-      const fv_mul_s8_params *p = &n->s8->mul;
-      fprintf(c, "      static const fv_mul_s8_params p = {%d, %d, %d, {%d, %d}, %d, %d};\n", p->a_zp, p->b_zp, p->out_zp, p->rq.m,
-              p->rq.n, p->out_min, p->out_max);
-    } else if (!s8 && n->op != FV_OP_CONVERT && n->op != FV_OP_IDENTITY && n->op != FV_OP_SANITIZE &&
-               !(n->num_inputs > 1 && n->inputs[1] >= 0 && n->op != FV_OP_CLIP)) {
-      fv_activation a = fv_node_activation(n);
-      if (n->op == FV_OP_FLOOR) a.op = FV_UNARY_FLOOR;
-      fprintf(c, "      static const fv_activation act = {%d, ", (int)a.op);
-      print_float(c, a.alpha);
-      fputs(", ", c);
-      print_float(c, a.beta);
-      fputs("};\n", c);
-    }
+    if (s8 && (n->op == FV_OP_ADD || n->op == FV_OP_SUB || n->op == FV_OP_MUL || n->op == FV_OP_DIV))
+      emit_s8_binary_params(e, n, "      ");
+    else if (!s8 && n->op != FV_OP_CONVERT && n->op != FV_OP_IDENTITY && n->op != FV_OP_SANITIZE &&
+             !(n->num_inputs > 1 && n->inputs[1] >= 0 && n->op != FV_OP_CLIP))
+      emit_act_decl(e, n, "      ");
     emit_band_eltwise(e, ni, ch);
   }
   if (n->precision == FV_STORE_F16) e->used |= K_FP16;
@@ -1060,6 +1118,20 @@ static fv_status emit_band_node(emitter *e, int ni, const fv_tile_chain *ch, fv_
   if (tt->kind == FV_TILE_BOTH) {  /* the band's share of rows, also into the whole tensor */
     char whole[160];
     buf_expr(e, n->outputs[0], whole, sizeof whole);
+    const int held = hold_buf(e, n->outputs[0]) >= 0;
+    if (held) {  /* a state output: [s0, held) into the slot, [held, s1) into the hold buffer */
+      char hoff[96];
+      band_off_name(g, n->outputs[0], hoff, sizeof hoff);
+      fputs("      if (band > 0) {  /* the previous band's held rows: this band has read the state input */\n", c);
+      emit_commit_held(e, ch, n->outputs[0], "band - 1");
+      fprintf(c, "      }\n      const int s0 = (int)((int64_t)band * %d / %d), s1 = held_T%d[band], h1 = (int)((int64_t)(band + 1) * %d / %d);\n"
+                 "      for (int ch = 0; ch < %lld; ch++)\n"
+                 "        memcpy((%s *)(A + OFFH%s) + (size_t)ch * %lld, %s + (size_t)ch * %lld + (size_t)(s1 - %s) * %lld,\n"
+                 "               (size_t)(h1 - s1) * %lld * %d);\n",
+              tt->height, ch->num_bands, n->outputs[0], tt->height, ch->num_bands, y.chans, ctype(g->tensors[n->outputs[0]].storage),
+              hoff + 4, (long long)e->plan->bufs[hold_buf(e, n->outputs[0])].rows * y.width, y.ptr, y.plane, y.row0, y.width,
+              y.width, elem_bytes(g->tensors[n->outputs[0]].storage));
+    } else
     fprintf(c, "      const int s0 = (int)((int64_t)band * %d / %d), s1 = (int)((int64_t)(band + 1) * %d / %d);\n"
                "      for (int ch = 0; ch < %lld; ch++)\n"
                "        memcpy(%s + (size_t)ch * %lld + (size_t)s0 * %lld, %s + (size_t)ch * %lld + (size_t)(s0 - %s) * %lld,\n"
@@ -1091,13 +1163,29 @@ static fv_status emit_chain(emitter *e, int ci, char *emitted, fv_error *err) {
     }
     fputs("},\n", c);
   }
-  fprintf(c, "    };\n    for (int band = 0; band < %d; band++) {\n      const int32_t *r = rows[band];\n", ch->num_bands);
+  fputs("    };\n", c);
+  for (int k = 0; k < ch->num_tensors; k++) {  /* state outputs through hold buffers: the first row each band holds back */
+    const int t = ch->tensors[k].tensor, kin = fv_tile_find(ch, state_input_of(e->g, t));
+    if (hold_buf(e, t) < 0 || kin < 0) continue;
+    fprintf(c, "    static const int32_t held_T%d[%d] = {", t, ch->num_bands);
+    for (int b = 0; b < ch->num_bands; b++) fprintf(c, "%s%d", b ? ", " : "", held_from(ch, kin, k, b));
+    fputs("};\n", c);
+  }
+  fprintf(c, "    for (int band = 0; band < %d; band++) {\n      const int32_t *r = rows[band];\n", ch->num_bands);
   fv_status st = FV_OK;
   for (int i = 0; !st && i < ch->num_nodes; i++) {
     emit_constants(e, ch->nodes[i], emitted);
     st = emit_band_node(e, ch->nodes[i], ch, err);
   }
-  fprintf(c, "    }\n  }\n  FV_AFTER_CHAIN(%d);\n", ci);
+  fputs("    }\n", c);
+  for (int k = 0; k < ch->num_tensors; k++) {  /* what the last band held */
+    const int t = ch->tensors[k].tensor;
+    if (hold_buf(e, t) < 0 || fv_tile_find(ch, state_input_of(e->g, t)) < 0) continue;
+    char last[16];
+    snprintf(last, sizeof last, "%d", ch->num_bands - 1);
+    emit_commit_held(e, ch, t, last);
+  }
+  fprintf(c, "  }\n  FV_AFTER_CHAIN(%d);\n", ci);
   return st;
 }
 
@@ -1264,11 +1352,13 @@ fv_status fv_emit(const fv_graph *g, const fv_mem_plan *plan, const fv_emit_opts
   }
   for (int b = 0; b < plan->num_bufs; b++) {
     const fv_mem_buf *bf = &plan->bufs[b];
-    if (bf->kind != FV_BUF_BAND) continue;
+    if (bf->kind == FV_BUF_TENSOR) continue;
     char off[96];
     band_off_name(g, bf->tensor, off, sizeof off);
-    fprintf(c, "#define %-40s %8lld  /* band buffer of chain %d, %d rows, %lld bytes, steps %d..%d */\n", off,
-            (long long)bf->offset, bf->chain, bf->rows, (long long)bf->bytes, bf->first, bf->last);
+    if (bf->kind == FV_BUF_HOLD) off[3] = 'H';  /* OFFH_: the rows of a state output held back */
+    fprintf(c, "#define %-40s %8lld  /* %s buffer of chain %d, %d rows, %lld bytes, steps %d..%d */\n", off,
+            (long long)bf->offset, bf->kind == FV_BUF_HOLD ? "hold" : "band", bf->chain, bf->rows, (long long)bf->bytes, bf->first,
+            bf->last);
   }
   fputs("\n#define FV_WHOLE(height) ((fv_rows_view){0, (height)})  /* a whole tensor as a view */\n", c);
   fputs("\n/* FV_ARENA_POISON: fill what dies after each step, so a wrong offset shows\n"
