@@ -964,6 +964,14 @@ fv_status fv_plan_model(const fv_graph *g, const fv_plan_config *c, fv_model_pla
     while (mp->tiles.num_chains > 0) fv_tile_plan_drop_chain(&mp->tiles, 0);
   mo.tiles = &mp->tiles;
   if (!st) st = fv_mem_plan_build(g, &mo, &mp->tiled, err);
+  /* judged again with every strategy: tiling that saves no memory is dropped (on
+   * this host it did not pay for its recompute in time either: docs/memory-planning.md) */
+  if (!st && mp->tiles.num_chains > 0 && c->band_rows <= 0 &&
+      mp->tiled.arena_size + mp->tiled.state_size >= mp->untiled.arena_size + mp->untiled.state_size) {
+    while (mp->tiles.num_chains > 0) fv_tile_plan_drop_chain(&mp->tiles, 0);
+    fv_mem_plan_free(&mp->tiled);
+    st = fv_mem_plan_build(g, &mo, &mp->tiled, err);
+  }
   if (!st) st = fv_mem_plan_verify(g, NULL, &mp->untiled, err);
   if (!st) st = fv_mem_plan_verify(g, &mp->tiles, &mp->tiled, err);
   if (!st) {

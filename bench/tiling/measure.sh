@@ -43,7 +43,7 @@ PYEOF
       make -s -C $d model_run >/dev/null
       ms=$($d/model_run --frames "$W/$model.frame/*" --out $d/out --repeat $((REPS + 1)) --times 2>&1 |
            awk '/^time_ms/ { if (n++) print $2 }' | sort -n | awk '{ v[NR] = $1 } END { print v[int((NR + 1) / 2)] }')
-      arena=$(sed -n 's/.*arena \([0-9]*\) bytes.*/\1/p' $d.compile.txt)
+      arena=$(sed -n 's/.*GMAC\/frame, arena \([0-9]*\) bytes.*/\1/p' $d.compile.txt)
       chains=$(sed -n 's/.*; \([0-9]*\) fused chain.*/\1/p' $d.compile.txt)
       eval "${mode}_ms=$ms ${mode}_arena=$arena ${mode}_chains=$chains"
     done
