@@ -161,6 +161,46 @@ static void test_shuffles_invert_each_other(void **state) {
   free(x), free(s), free(r);
 }
 
+/* Copies rows [r0, r1) of every plane of an NCHW tensor (h rows of w floats)
+ * into a buffer holding rows [v.row0, v.row0 + v.rows). */
+static void copy_rows_in(const float *x, int c, int h, int w, fv_rows_view v, int r0, int r1, float *buf) {
+  for (int ch = 0; ch < c; ch++)
+    for (int r = r0; r < r1; r++) memcpy(buf + ((size_t)ch * v.rows + (r - v.row0)) * w, x + ((size_t)ch * h + r) * w, sizeof *x * w);
+}
+
+/* The shuffles' row forms over views: every band of output rows, computed
+ * from a buffer holding just its input rows into one holding just its output
+ * rows (with garbage rows around both), equals the whole-tensor kernel's rows. */
+static void test_shuffle_rows_match_whole(void **state) {
+  (void)state;
+  const int c = 3, h = 10, w = 6, b = 2, oh = h / b, ow = w / b, oc = c * b * b;
+  float *x = random_buf((size_t)c * h * w), *s = malloc(sizeof *s * c * h * w), *d = malloc(sizeof *d * c * h * w);
+  float *xb = malloc(sizeof *xb * c * (h + 4) * w), *yb = malloc(sizeof *yb * c * (h + 4) * w);
+  for (int order = 0; order < 2; order++) {
+    fv_space_to_depth_ref((fv_shuffle_order)order, b, c, h, w, sizeof *x, x, s);
+    fv_depth_to_space_ref((fv_shuffle_order)order, b, oc, oh, ow, sizeof *x, s, d);
+    for (int y0 = 0; y0 < oh; y0++)
+      for (int y1 = y0 + 1; y1 <= oh; y1++) {  /* SpaceToDepth: output rows [y0, y1) read input rows [y0*b, y1*b) */
+        const fv_rows_view xv = {y0 * b - 1, (y1 - y0) * b + 2}, yv = {y0 - 1, y1 - y0 + 2};
+        for (size_t i = 0; i < (size_t)c * xv.rows * w; i++) xb[i] = -7.0f;
+        copy_rows_in(x, c, h, w, xv, y0 * b, y1 * b, xb);
+        fv_space_to_depth_rows_ref((fv_shuffle_order)order, b, c, h, w, sizeof *x, xb, xv, yb, yv, y0, y1);
+        for (int ch = 0; ch < oc; ch++)
+          assert_memory_equal(yb + ((size_t)ch * yv.rows + 1) * ow, s + ((size_t)ch * oh + y0) * ow, sizeof *s * ow * (y1 - y0));
+      }
+    for (int y0 = 0; y0 < h; y0++)
+      for (int y1 = y0 + 1; y1 <= h; y1++) {  /* DepthToSpace: output rows [y0, y1) read [y0/b, (y1-1)/b + 1) */
+        const int i0 = y0 / b, i1 = (y1 - 1) / b + 1;
+        const fv_rows_view xv = {i0 - 1, i1 - i0 + 2}, yv = {y0 - 1, y1 - y0 + 2};
+        copy_rows_in(s, oc, oh, ow, xv, i0, i1, xb);
+        fv_depth_to_space_rows_ref((fv_shuffle_order)order, b, oc, oh, ow, sizeof *x, xb, xv, yb, yv, y0, y1);
+        for (int ch = 0; ch < c; ch++)
+          assert_memory_equal(yb + ((size_t)ch * yv.rows + 1) * w, d + ((size_t)ch * h + y0) * w, sizeof *d * w * (y1 - y0));
+      }
+  }
+  free(x), free(s), free(d), free(xb), free(yb);
+}
+
 static void test_pad_slice_concat_roundtrip(void **state) {
   (void)state;
   int64_t xd[4] = {1, 3, 5, 4}, before[4] = {0, 1, 2, 1}, pd[4] = {1, 5, 8, 7};
@@ -204,6 +244,7 @@ int main(void) {
   const struct CMUnitTest tests[] = {
       cmocka_unit_test(test_conv_matches_im2col),     cmocka_unit_test(test_pool_brute_force),
       cmocka_unit_test(test_resize_known_values),     cmocka_unit_test(test_shuffles_invert_each_other),
+      cmocka_unit_test(test_shuffle_rows_match_whole),
       cmocka_unit_test(test_pad_slice_concat_roundtrip), cmocka_unit_test(test_binary_broadcast_and_unary),
   };
   return cmocka_run_group_tests(tests, NULL, NULL);
