@@ -881,18 +881,17 @@ static int band_ok(const emitter *e, const fv_node *n) {
   dims4(g, n->outputs[0], yd);
   if (yd[0] != 1) return 0;
   switch (n->op) {
-  case FV_OP_CONV:
-    if (s8) return s8_conv_fast(e, n);
+  case FV_OP_CONV:  /* not lowered yet (fovea compile --plan): as if every int8 conv ran the board's kernel */
+    if (s8) return !n->s8 || s8_conv_fast(e, n);
     return n->precision == FV_STORE_F16 || e->f32_isa != FV_ISA_REF;
   case FV_OP_SPACE_TO_DEPTH: case FV_OP_DEPTH_TO_SPACE: return 1;
   case FV_OP_CONCAT:
-    return n->attrs.axis + (4 - g->tensors[n->outputs[0]].rank) == 1 && !(s8 && !n->s8);
+    return n->attrs.axis + (4 - g->tensors[n->outputs[0]].rank) == 1;
   case FV_OP_CONVERT: case FV_OP_IDENTITY: case FV_OP_SANITIZE: break;
   default:
     if (n->op == FV_OP_BATCHNORM || n->op == FV_OP_MAXPOOL || n->op == FV_OP_AVGPOOL || n->op == FV_OP_RESIZE ||
         n->op == FV_OP_UPSAMPLE || n->op == FV_OP_PAD || n->op == FV_OP_SLICE)
       return 0;
-    if (s8 && n->op == FV_OP_CONCAT) return 0;
   }
   for (int k = 0; k < n->num_inputs && k < 2; k++) {  /* elementwise: same dims, one value or one plane */
     if (n->inputs[k] < 0) continue;

@@ -20,8 +20,9 @@ static const char *compile_usage =
     "                  output stages stay float32, each change of precision is a Convert buffer\n"
     "  --board B       board profile boards/B.mk (default xr2): the band working set targets half its L2\n"
     "  --size WxH      frame size (default 1280x720)\n"
-    "  --io arena      graph inputs and outputs are copied into the arena (default)\n"
-    "  --io caller     they stay in the caller's buffers (include/fovea/model.h passes them to run)\n"
+    "  --io caller     graph inputs and outputs stay in the caller's buffers, read and written in\n"
+    "                  place, each input's clamp a fovea.Sanitize layer: what fovea compile -o emits (default)\n"
+    "  --io arena      they are copied into the arena (a what-if)\n"
     "  --band-rows N   force bands of N rows in every chain instead of choosing per chain\n";
 
 static void shape_str(const fv_tensor *t, char *buf, size_t size) {
@@ -197,7 +198,7 @@ int fv_cmd_compile(int argc, char **argv) {
   if (!wants_plan) return fv_compile_generate(argc, argv);  /* host_tools/generate.c */
   const char *path = NULL, *board_name = "xr2";
   int plan = 0;
-  fv_plan_config cfg = {.act_bytes = 1, .can_band = fv_emit_can_band};  /* the chains fovea compile runs */
+  fv_plan_config cfg = {.act_bytes = 1, .can_band = fv_emit_can_band, .io_caller = 1};  /* as fovea compile -o plans */
   fv_bind bind = {.height = 720, .width = 1280};
   for (int i = 1; i < argc; i++) {
     const char *arg = argv[i], *val = i + 1 < argc ? argv[i + 1] : NULL;
@@ -265,7 +266,8 @@ int fv_cmd_compile(int argc, char **argv) {
    * change of precision an explicit Convert buffer */
   fv_graph_set_precision(&g, cfg.act_bytes == 1 ? FV_MODE_INT8 : cfg.act_bytes == 2 ? FV_MODE_FP16 : FV_MODE_FP32, NULL);
   int *elem = NULL;
-  if (!fv_graph_insert_conversions(&g, &err) && !(elem = malloc(((size_t)g.num_tensors + 1) * sizeof *elem)))
+  if (!fv_graph_insert_conversions(&g, &err) && (!cfg.io_caller || !fv_graph_insert_input_sanitize(&g, &err)) &&
+      !(elem = malloc(((size_t)g.num_tensors + 1) * sizeof *elem)))
     fv_fail(&err, FV_ERR_NOMEM, "out of memory");
   if (!elem) {
     fprintf(stderr, "fovea compile: %s\n", err.msg);
