@@ -349,5 +349,27 @@ def tile_plans_equal_the_untiled_plan_bit_for_bit():
                 assert_same_outputs(out, os.path.join(tmp, "want_int8"), f"{name} int8 a53 bands of 3 rows ({chains} chains)")
 
 
+@test
+def plan_report_is_what_compile_emits():
+    """fovea compile --plan (int8 graphs planned before lowering) reports the
+    arena the generated code gets: the same bytes as fovea compile -o prints,
+    for every zoo model, int8 and fp16, on the xr2 profile."""
+    for name in zoo_models():
+        model = os.path.join(ROOT, "models", name + ".onnx")
+        h, w = 64, 96
+        with tempfile.TemporaryDirectory() as tmp:
+            fdir = os.path.join(tmp, "frames")
+            zoo_frames(name, fdir, h=h, w=w, count=1)
+            q = os.path.join(tmp, "q.fvq")
+            sh([FOVEA, "calibrate", model, "--frames", os.path.join(fdir, "*"), "-o", q])
+            for precision in ("int8", "fp16"):
+                plan = sh([FOVEA, "compile", model, "--plan", "--precision", precision, "--board", "xr2", "--size", f"{w}x{h}"])
+                planned = int(plan.split("-> tiled ")[1].split()[0])
+                args = [FOVEA, "compile", model, "--precision", precision, "--board", "xr2", "--size", f"{w}x{h}",
+                        "-o", os.path.join(tmp, precision)] + (["--qparams", q] if precision == "int8" else [])
+                emitted = int(sh(args).split("GMAC/frame, arena ")[1].split()[0])
+                assert planned == emitted, f"{name} {precision}: --plan says {planned} bytes, the generated code has {emitted}"
+
+
 if __name__ == "__main__":
     fvtest.main()
