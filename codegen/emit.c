@@ -1123,13 +1123,17 @@ static fv_status emit_band_node(emitter *e, int ni, const fv_tile_chain *ch, fv_
       band_off_name(g, n->outputs[0], hoff, sizeof hoff);
       fputs("      if (band > 0) {  /* the previous band's held rows: this band has read the state input */\n", c);
       emit_commit_held(e, ch, n->outputs[0], "band - 1");
+      const int eb = elem_bytes(g->tensors[n->outputs[0]].storage);
       fprintf(c, "      }\n      const int s0 = (int)((int64_t)band * %d / %d), s1 = held_T%d[band], h1 = (int)((int64_t)(band + 1) * %d / %d);\n"
-                 "      for (int ch = 0; ch < %lld; ch++)\n"
+                 "      for (int ch = 0; ch < %lld; ch++) {\n"
+                 "        memcpy(%s + (size_t)ch * %lld + (size_t)s0 * %lld, %s + (size_t)ch * %lld + (size_t)(s0 - %s) * %lld,\n"
+                 "               (size_t)(s1 - s0) * %lld * %d);\n"
                  "        memcpy((%s *)(A + OFFH%s) + (size_t)ch * %lld, %s + (size_t)ch * %lld + (size_t)(s1 - %s) * %lld,\n"
-                 "               (size_t)(h1 - s1) * %lld * %d);\n",
-              tt->height, ch->num_bands, n->outputs[0], tt->height, ch->num_bands, y.chans, ctype(g->tensors[n->outputs[0]].storage),
-              hoff + 4, (long long)e->plan->bufs[hold_buf(e, n->outputs[0])].rows * y.width, y.ptr, y.plane, y.row0, y.width,
-              y.width, elem_bytes(g->tensors[n->outputs[0]].storage));
+                 "               (size_t)(h1 - s1) * %lld * %d);\n      }\n",
+              tt->height, ch->num_bands, n->outputs[0], tt->height, ch->num_bands, y.chans,
+              whole, (long long)tt->height * y.width, y.width, y.ptr, y.plane, y.row0, y.width, y.width, eb,
+              ctype(g->tensors[n->outputs[0]].storage), hoff + 4, (long long)e->plan->bufs[hold_buf(e, n->outputs[0])].rows * y.width,
+              y.ptr, y.plane, y.row0, y.width, y.width, eb);
     } else
     fprintf(c, "      const int s0 = (int)((int64_t)band * %d / %d), s1 = (int)((int64_t)(band + 1) * %d / %d);\n"
                "      for (int ch = 0; ch < %lld; ch++)\n"

@@ -371,5 +371,34 @@ def plan_report_is_what_compile_emits():
                 assert planned == emitted, f"{name} {precision}: --plan says {planned} bytes, the generated code has {emitted}"
 
 
+@test
+def mixed_precision_generated_bit_exact_tiled_and_untiled():
+    """--precision mixed (int8 and fp16 layers, Converts between them): the
+    generated code equals `fovea run --precision mixed` bit for bit, untiled
+    and with bands of 3 rows, on rdae8 and DeepFocus with a budget 1 dB above
+    plain int8, which promotes some layers."""
+    for name in ("rdae8", "deepfocus"):
+        model = os.path.join(ROOT, "models", name + ".onnx")
+        h, w = (34, 50) if name.startswith("deepfocus") else (48, 80)
+        with tempfile.TemporaryDirectory() as tmp:
+            fdir = os.path.join(tmp, "frames")
+            zoo_frames(name, fdir, h=h, w=w)
+            q = os.path.join(tmp, "q.fvq")
+            out = sh([FOVEA, "calibrate", model, "--frames", os.path.join(fdir, "*"), "--budget-psnr", "0", "-o", q])
+            p8 = float([l for l in out.splitlines() if l.startswith("mixed: round")][0].split("output PSNR ")[1].split(" dB")[0])
+            sh([FOVEA, "calibrate", model, "--frames", os.path.join(fdir, "*"), "--budget-psnr", f"{p8 + 1:.2f}", "-o", q])
+            text = open(q).read()
+            assert " f16\n" in text and " s8\n" in text, f"{name}: the budget gave no mixed choice"
+            ref = os.path.join(tmp, "ref")
+            sh([FOVEA, "run", model, "--precision", "mixed", "--qparams", q, "--frames", os.path.join(fdir, "*"), "--out", ref])
+            for tag, extra in (("untiled", ["--untiled"]), ("rows3", ["--band-rows", "3"])):
+                d, chains = compile_tiled(model, "mixed", q, tmp, h, w, tag, extra)
+                assert (chains > 0) == (tag != "untiled"), f"{name} mixed {tag}: {chains} chains"
+                build(d)
+                out = os.path.join(tmp, "out_" + tag)
+                run_generated(d, os.path.join(fdir, "*"), out)
+                assert_same_outputs(out, ref, f"{name} mixed {tag} ({chains} chains)")
+
+
 if __name__ == "__main__":
     fvtest.main()
