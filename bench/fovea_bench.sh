@@ -28,13 +28,15 @@ for it in items:
 PYEOF
   fi
   case $model in deepfocus*) calib="tests/data/focus/*.exr" ;; *) calib="tests/data/denoise/seq_0900[12]/*.exr" ;; esac
-  [ -f $W/$model.fvq ] || $FOVEA calibrate $onnx --frames "$calib" -o $W/$model.fvq >&2 || continue
+  # cached calibrations and builds are reused only if newer than the model and fovea itself
+  [ $W/$model.fvq -nt $onnx ] && [ $W/$model.fvq -nt $FOVEA ] ||
+    $FOVEA calibrate $onnx --frames "$calib" -o $W/$model.fvq >&2 || continue
   # recurrent models: the benchmark frame feeds ORT non-zero state, the generated
   # model starts from zero state, so int8 is compared with Fovea's own fp32 output
   recurrent=0; grep -q '"state_in' "$B/$model.inputs.json" && recurrent=1
   for prec in fp32 int8 fp16; do
     d=$W/${model}_${prec}_$SIZE
-    if [ ! -x $d/model_run_mt ]; then
+    if [ ! -x $d/model_run_mt ] || [ ! $d/model_run_mt -nt $FOVEA ] || [ ! $d/model_run_mt -nt $W/$model.fvq ]; then
       q=""; [ $prec = int8 ] && q="--qparams $W/$model.fvq"
       $FOVEA compile $onnx --precision $prec $q --board host --size $SIZE -o $d >&2 &&
         make -s -C $d model_run model_run_mt THREADS=2 >&2 || { echo "X,fovea,$model,fovea,$prec,-,compile failed"; continue; }
