@@ -46,8 +46,11 @@ def _pool(x, a, kind):
     kh, kw = a["kernel_shape"]
     sh, sw = a.get("strides", [1, 1])
     pads = a.get("pads", [0, 0, 0, 0])
-    if any(pads) or a.get("ceil_mode", 0):
-        raise NotImplementedError("padded/ceil pooling")
+    if a.get("ceil_mode", 0) or (any(pads) and kind != "max"):
+        raise NotImplementedError("ceil or padded average pooling")
+    if any(pads):  # max pooling: the padding never wins (ONNX pads with -inf)
+        x = np.pad(x, ((0, 0), (0, 0), (pads[0], pads[2]), (pads[1], pads[3])),
+                   constant_values=-np.inf)
     n, c, h, w = x.shape
     oh, ow = (h - kh) // sh + 1, (w - kw) // sw + 1
     acc = None
