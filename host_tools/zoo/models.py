@@ -19,6 +19,7 @@ Clip, SpaceToDepth, DepthToSpace, Constant).  export.py checks that.
 
 load_zoo(name) rebuilds the exact exported module from models/<name>.pt.
 """
+import math
 import os
 
 import torch
@@ -34,7 +35,7 @@ ZOO = {
     "rdae16": ("rdae", dict(base=16, levels=4, recurrent=True, residual=True)),
     "rdae32": ("rdae", dict(base=32, levels=4, recurrent=True, residual=True)),
     "unet16": ("unet", dict(base=16, levels=4, recurrent=False, residual=True)),
-    "deepfocus": ("deepfocus", dict(width=32, depth=8)),
+    "deepfocus": ("deepfocus", dict(width=32, depth=8, gated=True, radii=(1, 2, 3, 5, 8))),
 }
 
 ALBEDO_EPS = 0.01   # demodulation: irradiance = color / (albedo + eps)
@@ -232,34 +233,92 @@ COC_SCALE = 100.0
 MIN_DEPTH = 0.05
 
 
+def disk_kernel(radius):
+    """A normalised disk of `radius` px: weight clamp(radius + 0.5 - d, 0, 1)
+    at distance d from the centre, as fovea baseline gather spreads a pixel."""
+    n = int(math.floor(radius + 0.5 - 1e-9)) * 2 + 1   # the support: d < radius + 0.5
+    c = (n - 1) / 2
+    y, x = torch.meshgrid(torch.arange(n, dtype=torch.float64) - c,
+                          torch.arange(n, dtype=torch.float64) - c, indexing="ij")
+    k = torch.clamp(radius + 0.5 - torch.sqrt(x * x + y * y), 0, 1)
+    return (k / k.sum()).float()
+
+
 class DeepFocus(nn.Module):
     """Varifocal defocus (DeepFocus 'lvf-c' style, RGB at once).
 
     In graph: diopter = 1/max(depth, 0.05); coc = 100 * aperture * |diopter - 1/focus|;
     x = concat(color, 0.25*diopter, coc) -> SpaceToDepth(2) -> conv3x3+ELU (width)
     -> depth-2 inner 3x3 conv+ELU layers with residual adds every second layer
-    -> conv3x3 to 12 -> DepthToSpace(2) -> color + that, clamped at 0."""
+    -> conv3x3 to 12 -> DepthToSpace(2) -> color + that, clamped at 0.
 
-    def __init__(self, width=32, depth=8):
+    gated=True (the zoo model) adds, all in the graph:
+      r     = min(BLUR_PX * coc, 12), the thin-lens blur radius in px at 128 px
+              width (1.83 * coc, docs/dataset.md);
+      reach = max over q of r_q - chessboard |p - q| (REACH_ITERS iterations of
+              reach = max(reach, MaxPool3x3(reach) - 1)): how far a neighbour's
+              blur extends over p;
+      gate  = clip(2 * (reach - 0.25), 0, 1): 0 where no blur of more than a
+              quarter pixel reaches p, 1 from 0.75 px on;
+      s_k   = D_k(color) / D_k(1) for fixed disk kernels D_k of the radii
+              `radii` (zero padded, normalised at the frame border);
+    the network also sees 0.25*reach, and predicts 3 + 3K channels (y, w_1..w_K)
+    at full resolution, and
+      color_out = relu(color + gate * (y + sum_k w_k * (s_k - color))).
+    So pixels that no blur reaches keep the input exactly, and elsewhere the
+    network blends fixed disk blurs of the input (plus a free residual y)."""
+
+    BLUR_PX = 1.83
+    MAX_BLUR_PX = 12.0  # r is clipped here (the training views reach 8.3 px)
+    REACH_ITERS = 10
+
+    def __init__(self, width=32, depth=8, gated=False, radii=()):
         super().__init__()
-        self.width, self.depth = width, depth
-        self.inp = conv3(5 * 4, width)
+        self.width, self.depth, self.gated, self.radii = width, depth, gated, tuple(radii)
+        nin = 6 if gated else 5
+        nout = 3 + 3 * len(self.radii)
+        self.inp = conv3(nin * 4, width)
         self.body = nn.ModuleList([conv3(width, width) for _ in range(depth - 2)])
-        self.outc = conv3(width, 3 * 4)
+        self.outc = conv3(width, nout * 4)
         # start as the identity (color_out = color): the all-in-focus input is
         # already ~41 dB from the defocused reference on the fixtures, and a
         # random last layer would start at ~21 dB
         nn.init.zeros_(self.outc.weight)
         nn.init.zeros_(self.outc.bias)
+        self.pads = [disk_kernel(rad).shape[-1] // 2 for rad in self.radii]
+        for i, rad in enumerate(self.radii):
+            k = disk_kernel(rad)
+            k3 = torch.zeros(3, 3, *k.shape)
+            for c in range(3):
+                k3[c, c] = k
+            self.register_buffer(f"disk3_{i}", k3)
+            self.register_buffer(f"disk1_{i}", k[None, None].clone())
+        if self.radii:
+            # y_free + sum_k w_k * (s_k - color): a fixed 1x1 conv, 3 + 3K -> 3
+            e = torch.zeros(3, 3 + 3 * len(self.radii), 1, 1)
+            for i in range(len(self.radii) + 1):
+                for c in range(3):
+                    e[c, 3 * i + c] = 1.0
+            self.register_buffer("sum_k", e)
 
     def features(self, color, depth, focus, aperture):
         diop = recip(torch.clamp(depth, min=MIN_DEPTH))
         d = diop - recip(focus)
         coc = torch.maximum(d, d * -1.0) * (aperture * COC_SCALE)
-        return torch.cat([color, diop * 0.25, coc], dim=1)
+        return torch.cat([color, diop * 0.25, coc], dim=1), coc
+
+    def reach_gate(self, coc):
+        reach = torch.clamp(coc * self.BLUR_PX, 0.0, self.MAX_BLUR_PX)
+        for _ in range(self.REACH_ITERS):
+            reach = torch.maximum(reach, F.max_pool2d(reach, 3, 1, 1) - 1.0)
+        gate = torch.clamp(reach * 2.0 - 0.5, 0.0, 1.0)
+        return reach, gate
 
     def forward(self, color, depth, focus, aperture):
-        x = self.features(color, depth, focus, aperture)
+        x, coc = self.features(color, depth, focus, aperture)
+        if self.gated:
+            reach, gate = self.reach_gate(coc)
+            x = torch.cat([x, reach * 0.25], dim=1)
         x = F.elu(self.inp(_S2D.apply(x, 2)))
         skip = x
         for k, conv in enumerate(self.body):
@@ -268,6 +327,19 @@ class DeepFocus(nn.Module):
                 x = x + skip
                 skip = x
         y = _D2S.apply(self.outc(x), 2)
+        if self.radii:
+            one = depth * 0.0 + 1.0
+            diffs = []
+            for i, rad in enumerate(self.radii):
+                pad = self.pads[i]
+                s = F.conv2d(color, getattr(self, f"disk3_{i}"), padding=pad) / \
+                    F.conv2d(one, getattr(self, f"disk1_{i}"), padding=pad)
+                diffs.append(s - color)
+            # y = [y_free (3), w_1 (3), ..., w_K (3)]; multiply by [1, s_1 - c, ...] and sum
+            wd = y * torch.cat([one, one, one] + diffs, dim=1)
+            y = F.conv2d(wd, self.sum_k)
+        if self.gated:
+            y = y * gate
         return torch.relu(color + y)
 
 

@@ -197,9 +197,18 @@ class FocusSampler:
         return {k: torch.from_numpy(np.stack([it[k] for it in items], 0)) for k in items[0]}
 
 
-def focus_loss(out, ref, mask=None):
-    """L1 + 0.5 * L1 of x/y gradients in log1p space, averaged over mask."""
-    lo, lr = tlog(out), tlog(ref)
+def ttm(x):
+    """The metrics' tone map (x/(1+x))^(1/2.2), with 1e-4 added before the
+    power so that its gradient stays finite at 0."""
+    x = torch.clamp(x, min=0)
+    return (x / (1 + x) + 1e-4) ** (1 / 2.2)
+
+
+def focus_loss(out, ref, mask=None, space="log"):
+    """L1 + 0.5 * L1 of x/y gradients in log1p space (space="log") or in the
+    metrics' tone-mapped space (space="tm"), averaged over mask."""
+    f = ttm if space == "tm" else tlog
+    lo, lr = f(out), f(ref)
     if mask is None:
         mask = torch.ones_like(lo[:, :1])
     den = lambda m: m.sum() * lo.shape[1] + 1e-6
@@ -241,6 +250,8 @@ def main():
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--warmup", type=int, default=0, help="linear lr warm-up steps")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--loss-space", choices=["log", "tm"], default="log",
+                    help="DeepFocus: the loss in log1p or in the metrics' tone-mapped space")
     ap.add_argument("--max-seqs", type=int, default=0)
     ap.add_argument("--log", default=None)
     ap.add_argument("--no-export", action="store_true")
@@ -293,7 +304,7 @@ def main():
         b = sampler.batch(batch)
         if focus:
             out = model(b["color"], b["depth"], b["focus"], b["aperture"])
-            loss, parts = focus_loss(out, b["reference"], b["mask"])
+            loss, parts = focus_loss(out, b["reference"], b["mask"], a.loss_space)
         else:
             out = run_sequence(model, b)
             loss, parts = denoise_loss(out, b["reference"], FRAME_WEIGHTS)
