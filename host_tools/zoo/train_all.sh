@@ -2,7 +2,7 @@
 # Retrains every zoo model with the settings the committed models were trained
 # with (docs/zoo.md), logging under ${LOG:-/tmp/fovea_zoo_logs}, then prints the
 # evaluation.  Needs data/train and data/focus_train (host_tools/datagen/make_dataset.sh).
-# About 55 minutes of wall time on the shared 2-core machine; one thread each,
+# About 70 minutes of wall time on the shared 2-core machine; one thread each,
 # because 2 threads on an oversubscribed 2-core box ran about 20x slower.
 set -eu
 cd "$(dirname "$0")/../.."
@@ -12,5 +12,5 @@ $T rdae8  --minutes 8  --log "$LOG/rdae8.json"  > "$LOG/rdae8.log" 2>&1
 $T rdae16 --minutes 12 --log "$LOG/rdae16.json" > "$LOG/rdae16.log" 2>&1
 $T unet16 --minutes 10 --log "$LOG/unet16.json" > "$LOG/unet16.log" 2>&1
 $T rdae32 --minutes 14 --crop 48 --log "$LOG/rdae32.json" > "$LOG/rdae32.log" 2>&1
-$T deepfocus --minutes 10 --crop 128 --batch 4 --lr 2e-4 --warmup 100 --log "$LOG/deepfocus.json" > "$LOG/deepfocus.log" 2>&1
+$T deepfocus --minutes 25 --crop 128 --batch 4 --lr 5e-4 --warmup 200 --loss-space tm --log "$LOG/deepfocus.json" > "$LOG/deepfocus.log" 2>&1
 nice -n 10 /usr/bin/python3 host_tools/zoo/evaluate.py --json models/eval.json
