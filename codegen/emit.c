@@ -1369,10 +1369,13 @@ fv_status fv_emit(const fv_graph *g, const fv_mem_plan *plan, const fv_emit_opts
         "#ifdef FV_ARENA_POISON\nvoid fv_arena_poison(unsigned char *arena, int step);\n"
         "#define FV_AFTER_LAYER(step) fv_arena_poison(A, step)\n#define FV_AFTER_CHAIN(chain) fv_arena_poison(A, -1 - (chain))\n"
         "#else\n#define FV_AFTER_LAYER(step) ((void)0)\n#define FV_AFTER_CHAIN(chain) ((void)0)\n#endif\n\n", c);
-  fputs("/* FV_PROFILE: a monotonic timestamp around every layer, handed to\n"
-        " * fv_profile_layer (the runner records them); without it, nothing. */\n"
-        "#ifdef FV_PROFILE\nlong long fv_profile_now(void);\nvoid fv_profile_layer(int step, long long t0_ns, long long t1_ns);\n"
-        "#define FV_LAYER_BEGIN() long long fv_t0 = fv_profile_now()\n"
+  fputs("/* FV_PROFILE: a monotonic timestamp at the end of every layer, handed to\n"
+        " * fv_profile_layer (the runner records them); a layer starts at the\n"
+        " * previous timestamp, so the layers tile the frame with no gaps between\n"
+        " * them.  Without it, nothing. */\n"
+        "#ifdef FV_PROFILE\nlong long fv_profile_now(void);\nlong long fv_profile_last(void);\n"
+        "void fv_profile_layer(int step, long long t0_ns, long long t1_ns);\n"
+        "#define FV_LAYER_BEGIN() long long fv_t0 = fv_profile_last()\n"
         "#define FV_LAYER_END(step) fv_profile_layer(step, fv_t0, fv_profile_now())\n"
         "#else\n#define FV_LAYER_BEGIN() ((void)0)\n#define FV_LAYER_END(step) ((void)0)\n#endif\n\n", c);
   /* the layer table, for profiles: name, operator, MACs per step */

@@ -43,12 +43,16 @@ static int canaries_ok(const unsigned char *p, size_t size) {
 typedef struct event { int step; long long t0, t1; } event;
 static event *events;
 static size_t num_events;
+static long long last_timestamp;
 
 long long fv_profile_now(void) {
   struct timespec ts;
   clock_gettime(CLOCK_MONOTONIC_RAW, &ts);
-  return (long long)ts.tv_sec * 1000000000LL + ts.tv_nsec;
+  return last_timestamp = (long long)ts.tv_sec * 1000000000LL + ts.tv_nsec;
 }
+
+/* A layer begins where the frame or the layer before it ended. */
+long long fv_profile_last(void) { return last_timestamp; }
 
 void fv_profile_layer(int step, long long t0, long long t1) {
   if (events && num_events < MAX_EVENTS) events[num_events++] = (event){step, t0, t1};

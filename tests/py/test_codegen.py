@@ -238,10 +238,10 @@ def poisoned_arena_changes_nothing_and_unused_kernels_are_left_out():
         assert "maxpool2x2_s8_scalar.c" in kernels, kernels
         assert "pool2d_f32_ref.c" not in kernels and "pool2d_s8_ref.c" not in kernels, kernels
         assert not [k for k in kernels if k.startswith(("conv2d_f32", "conv2d_f16"))], kernels
-    with tempfile.TemporaryDirectory() as tmp:  # DeepFocus has no pooling: no pooling code
+    with tempfile.TemporaryDirectory() as tmp:  # DeepFocus fp32 pools only in float (its 3x3 reach gate)
         d = compile_model(os.path.join(ROOT, "models", "deepfocus.onnx"), "fp32", None, tmp, 48, 64)
         kernels = os.listdir(os.path.join(d, "fovea", "kernels"))
-        assert not [k for k in kernels if "pool" in k], kernels
+        assert [k for k in kernels if "pool" in k] == ["pool2d_f32_ref.c"], kernels
 
 
 def random_model(seed):
