@@ -486,16 +486,17 @@ static const char *binary_name(fv_op op) {
 
 /* A Convert to or from binary16 storage (the other side f32 or s8), with the
  * interpreter's arithmetic: round once saturating; widen exactly. */
-static void emit_convert_f16(emitter *e, const fv_node *n, const char *x, const char *y, const char *count) {
+static void emit_convert_f16(emitter *e, const fv_node *n, const char *indent, const char *x, const char *y,
+                             const char *count) {
   const fv_tensor *xt = &e->g->tensors[n->inputs[0]], *yt = &e->g->tensors[n->outputs[0]];
   char fb[40];
   if (xt->storage == FV_STORE_S8)
-    fprintf(e->c, "    fv_dequantize_s8_f16_ref(%s, %s, %s, %d, %s);\n", x, count, float_lit(xt->q.scale, fb), xt->q.zero_point, y);
+    fprintf(e->c, "%sfv_dequantize_s8_f16_ref(%s, %s, %s, %d, %s);\n", indent, x, count, float_lit(xt->q.scale, fb), xt->q.zero_point, y);
   else if (yt->storage == FV_STORE_S8)
-    fprintf(e->c, "    fv_quantize_f16_s8_ref(%s, %s, %s, %d, %s);\n", x, count, float_lit(yt->q.scale, fb), yt->q.zero_point, y);
-  else if (xt->storage == FV_STORE_F32) fprintf(e->c, "    fv_f32_to_f16_ref(%s, %s, %s);\n", x, count, y);
-  else if (yt->storage == FV_STORE_F32) fprintf(e->c, "    fv_f16_to_f32_ref(%s, %s, %s);\n", x, count, y);
-  else fprintf(e->c, "    memcpy(%s, %s, (size_t)(%s) * 2);\n", y, x, count);
+    fprintf(e->c, "%sfv_quantize_f16_s8_ref(%s, %s, %s, %d, %s);\n", indent, x, count, float_lit(yt->q.scale, fb), yt->q.zero_point, y);
+  else if (xt->storage == FV_STORE_F32) fprintf(e->c, "%sfv_f32_to_f16_ref(%s, %s, %s);\n", indent, x, count, y);
+  else if (yt->storage == FV_STORE_F32) fprintf(e->c, "%sfv_f16_to_f32_ref(%s, %s, %s);\n", indent, x, count, y);
+  else fprintf(e->c, "%smemcpy(%s, %s, (size_t)(%s) * 2);\n", indent, y, x, count);
   e->used |= K_FP16;
 }
 
@@ -717,7 +718,7 @@ static fv_status emit_node(emitter *e, int ni, fv_error *err) {
     if (xt->storage == FV_STORE_F16 || yt->storage == FV_STORE_F16) {
       char cnt[32];
       snprintf(cnt, sizeof cnt, "%lld", (long long)count);
-      emit_convert_f16(e, n, x, y, cnt);
+      emit_convert_f16(e, n, "    ", x, y, cnt);
       break;
     }
     if (yt->storage == FV_STORE_S8) {
@@ -937,10 +938,9 @@ static void emit_band_eltwise(emitter *e, int ni, const fv_tile_chain *ch) {
     e->used |= K_SANITIZE;
   } else if (n->op == FV_OP_CONVERT || n->op == FV_OP_IDENTITY) {
     if (n->op == FV_OP_IDENTITY) fprintf(c, "        memcpy(%s, %s, count * %d);\n", yp, ap, elem_bytes(yt->storage));
-    else if (xt->storage == FV_STORE_F16 || yt->storage == FV_STORE_F16) {
-      fputs("    ", c);
-      emit_convert_f16(e, n, ap, yp, "count");
-    } else if (yt->storage == FV_STORE_S8) {
+    else if (xt->storage == FV_STORE_F16 || yt->storage == FV_STORE_F16)
+      emit_convert_f16(e, n, "        ", ap, yp, "count");
+    else if (yt->storage == FV_STORE_S8) {
       fprintf(c, "        const uk_call u = {.kind = UK_QUANT, .x = %s, .y = %s, .scale = %s, .zp0 = %d};\n        run_uk(ctx, &u, count, UK_GRAIN);\n",
               ap, yp, float_lit(yt->q.scale, fb), yt->q.zero_point);
       e->used |= K_UK_QUANT;
@@ -1005,22 +1005,39 @@ static int state_input_of(const fv_graph *g, int out) {
   return -1;
 }
 
+/* Copies `rows` rows (C expressions, like the first rows) of each of `chans`
+ * channel planes: dst + ch*dst_plane + dst_row*width <- src + ch*src_plane +
+ * src_row*width, elements of `eb` bytes. */
+static void emit_rows_copy(FILE *c, const char *indent, long long chans, long long width, int eb, const char *dst,
+                           long long dst_plane, const char *dst_row, const char *src, long long src_plane,
+                           const char *src_row, const char *rows) {
+  fprintf(c, "%sfor (int ch = 0; ch < %lld; ch++)\n"
+             "%s  memcpy(%s + (size_t)ch * %lld + (size_t)(%s) * %lld, %s + (size_t)ch * %lld + (size_t)(%s) * %lld,\n"
+             "%s         (size_t)(%s) * %lld * %d);\n",
+          indent, chans, indent, dst, dst_plane, dst_row, width, src, src_plane, src_row, width, indent, rows, width, eb);
+}
+
+/* The hold buffer of state output t, as a pointer expression. */
+static void hold_ptr(emitter *e, int t, char *out, size_t size) {
+  char hoff[96];
+  band_off_name(e->g, t, hoff, sizeof hoff);
+  snprintf(out, size, "(%s *)(A + OFFH%s)", ctype(e->g->tensors[t].storage), hoff + 4);
+}
+
 /* Commits the rows band `b` (an expression) held back: "held_T<t>[b]" up to its share's end. */
 static void emit_commit_held(emitter *e, const fv_tile_chain *ch, int t, const char *b) {
   const fv_graph *g = e->g;
   const fv_mem_buf *hb = &e->plan->bufs[hold_buf(e, t)];
   int64_t d[4];
   dims4(g, t, d);
-  char slot[160], hoff[96];
+  char slot[160], hold[160];
   buf_expr(e, t, slot, sizeof slot);
-  band_off_name(g, t, hoff, sizeof hoff);
+  hold_ptr(e, t, hold, sizeof hold);
   const int H = (int)d[2], N = ch->num_bands;
-  fprintf(e->c, "      {\n        const int h0 = held_T%d[%s], h1 = (int)((int64_t)(%s + 1) * %d / %d);\n"
-                "        for (int ch = 0; ch < %lld; ch++)\n"
-                "          memcpy(%s + (size_t)ch * %lld + (size_t)h0 * %lld, (%s *)(A + OFFH%s) + (size_t)ch * %lld,\n"
-                "                 (size_t)(h1 - h0) * %lld * %d);\n      }\n",
-          t, b, b, H, N, (long long)d[1], slot, (long long)(H * d[3]), (long long)d[3], ctype(g->tensors[t].storage), hoff + 4,
-          (long long)hb->rows * d[3], (long long)d[3], elem_bytes(g->tensors[t].storage));
+  fprintf(e->c, "      {\n        const int h0 = held_T%d[%s], h1 = (int)((int64_t)(%s + 1) * %d / %d);\n", t, b, b, H, N);
+  emit_rows_copy(e->c, "        ", d[1], d[3], elem_bytes(g->tensors[t].storage), slot, H * d[3], "h0", hold,
+                 (long long)hb->rows * d[3], "0", "h1 - h0");
+  fputs("      }\n", e->c);
 }
 
 /* Node ni of chain ch, for the rows of its output that band `band` computes. */
@@ -1055,15 +1072,15 @@ static fv_status emit_band_node(emitter *e, int ni, const fv_tile_chain *ch, fv_
     }
     if (hold_buf(e, n->outputs[0]) >= 0 && ch->tensors[k].kind == FV_TILE_FULL_OUT) {  /* into the slot, the rest held */
       const int t = n->outputs[0];
-      char hoff[96];
-      band_off_name(g, t, hoff, sizeof hoff);
-      fputs("      if (band > 0) {  /* the previous band's held rows: this band has read the state input */\n", c);
+      char hold[160];
+      hold_ptr(e, t, hold, sizeof hold);
+      fputs("      if (band > 0)  /* the previous band's held rows: this band has read the state input */\n", c);
       emit_commit_held(e, ch, t, "band - 1");
-      fprintf(c, "      }\n      run_conv_%s(ctx, %s, &p, n%d_packed, %s, (fv_rows_view){%s, %lld}, %s, FV_WHOLE(%lld), r[%d], held_T%d[band]);\n"
-                 "      run_conv_%s(ctx, %s, &p, n%d_packed, %s, (fv_rows_view){%s, %lld}, (%s *)(A + OFFH%s),\n"
+      fprintf(c, "      run_conv_%s(ctx, %s, &p, n%d_packed, %s, (fv_rows_view){%s, %lld}, %s, FV_WHOLE(%lld), r[%d], held_T%d[band]);\n"
+                 "      run_conv_%s(ctx, %s, &p, n%d_packed, %s, (fv_rows_view){%s, %lld}, %s,\n"
                  "                  (fv_rows_view){held_T%d[band], %d}, held_T%d[band], r[%d]);\n",
               dt, isa_enum(isa), ni, x.ptr, x.row0, x.rows, y.ptr, y.rows, 2 * k, t, dt, isa_enum(isa), ni, x.ptr, x.row0, x.rows,
-              ctype(g->tensors[t].storage), hoff + 4, t, e->plan->bufs[hold_buf(e, t)].rows, t, 2 * k + 1);
+              hold, t, e->plan->bufs[hold_buf(e, t)].rows, t, 2 * k + 1);
       break;
     }
     fprintf(c, "      run_conv_%s(ctx, %s, &p, n%d_packed, %s, (fv_rows_view){%s, %lld}, %s, (fv_rows_view){%s, %lld}, r[%d], r[%d]);\n",
@@ -1118,29 +1135,27 @@ static fv_status emit_band_node(emitter *e, int ni, const fv_tile_chain *ch, fv_
     char whole[160];
     buf_expr(e, n->outputs[0], whole, sizeof whole);
     const int held = hold_buf(e, n->outputs[0]) >= 0;
+    const int eb = elem_bytes(g->tensors[n->outputs[0]].storage);
+    char from_s0[64], from_s1[64];
+    snprintf(from_s0, sizeof from_s0, "s0 - %s", y.row0);
+    snprintf(from_s1, sizeof from_s1, "s1 - %s", y.row0);
     if (held) {  /* a state output: [s0, held) into the slot, [held, s1) into the hold buffer */
-      char hoff[96];
-      band_off_name(g, n->outputs[0], hoff, sizeof hoff);
-      fputs("      if (band > 0) {  /* the previous band's held rows: this band has read the state input */\n", c);
+      char hold[160];
+      hold_ptr(e, n->outputs[0], hold, sizeof hold);
+      fputs("      if (band > 0)  /* the previous band's held rows: this band has read the state input */\n", c);
       emit_commit_held(e, ch, n->outputs[0], "band - 1");
-      const int eb = elem_bytes(g->tensors[n->outputs[0]].storage);
-      fprintf(c, "      }\n      const int s0 = (int)((int64_t)band * %d / %d), s1 = held_T%d[band], h1 = (int)((int64_t)(band + 1) * %d / %d);\n"
-                 "      for (int ch = 0; ch < %lld; ch++) {\n"
-                 "        memcpy(%s + (size_t)ch * %lld + (size_t)s0 * %lld, %s + (size_t)ch * %lld + (size_t)(s0 - %s) * %lld,\n"
-                 "               (size_t)(s1 - s0) * %lld * %d);\n"
-                 "        memcpy((%s *)(A + OFFH%s) + (size_t)ch * %lld, %s + (size_t)ch * %lld + (size_t)(s1 - %s) * %lld,\n"
-                 "               (size_t)(h1 - s1) * %lld * %d);\n      }\n",
-              tt->height, ch->num_bands, n->outputs[0], tt->height, ch->num_bands, y.chans,
-              whole, (long long)tt->height * y.width, y.width, y.ptr, y.plane, y.row0, y.width, y.width, eb,
-              ctype(g->tensors[n->outputs[0]].storage), hoff + 4, (long long)e->plan->bufs[hold_buf(e, n->outputs[0])].rows * y.width,
-              y.ptr, y.plane, y.row0, y.width, y.width, eb);
-    } else
-    fprintf(c, "      const int s0 = (int)((int64_t)band * %d / %d), s1 = (int)((int64_t)(band + 1) * %d / %d);\n"
-               "      for (int ch = 0; ch < %lld; ch++)\n"
-               "        memcpy(%s + (size_t)ch * %lld + (size_t)s0 * %lld, %s + (size_t)ch * %lld + (size_t)(s0 - %s) * %lld,\n"
-               "               (size_t)(s1 - s0) * %lld * %d);\n",
-            tt->height, ch->num_bands, tt->height, ch->num_bands, y.chans, whole, (long long)tt->height * y.width, y.width, y.ptr,
-            y.plane, y.row0, y.width, y.width, elem_bytes(g->tensors[n->outputs[0]].storage));
+      fprintf(c, "      const int s0 = (int)((int64_t)band * %d / %d), s1 = held_T%d[band], h1 = (int)((int64_t)(band + 1) * %d / %d);\n",
+              tt->height, ch->num_bands, n->outputs[0], tt->height, ch->num_bands);
+      emit_rows_copy(c, "      ", y.chans, y.width, eb, whole, (long long)tt->height * y.width, "s0", y.ptr, y.plane, from_s0,
+                     "s1 - s0");
+      emit_rows_copy(c, "      ", y.chans, y.width, eb, hold, (long long)e->plan->bufs[hold_buf(e, n->outputs[0])].rows * y.width,
+                     "0", y.ptr, y.plane, from_s1, "h1 - s1");
+    } else {
+      fprintf(c, "      const int s0 = (int)((int64_t)band * %d / %d), s1 = (int)((int64_t)(band + 1) * %d / %d);\n",
+              tt->height, ch->num_bands, tt->height, ch->num_bands);
+      emit_rows_copy(c, "      ", y.chans, y.width, eb, whole, (long long)tt->height * y.width, "s0", y.ptr, y.plane, from_s0,
+                     "s1 - s0");
+    }
   }
   fprintf(c, "      FV_LAYER_END(%d);\n    }\n    FV_AFTER_LAYER(%d);\n", e->plan->node_step[ni], e->plan->node_step[ni]);
   return FV_OK;

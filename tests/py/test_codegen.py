@@ -292,6 +292,15 @@ def random_models_int8_bit_exact():
             check_int8(path, fdir, tmp, h, w, boards)
 
 
+def banded_case(name, tmp):
+    """models/<name>.onnx, a frame size whose bands do not divide evenly, and
+    the zoo frames of that size in tmp/frames: (model, h, w, frames dir)."""
+    h, w = (34, 50) if name.startswith("deepfocus") else (48, 80)
+    fdir = os.path.join(tmp, "frames")
+    zoo_frames(name, fdir, h=h, w=w)
+    return os.path.join(ROOT, "models", name + ".onnx"), h, w, fdir
+
+
 def compile_tiled(model, precision, qparams, tmp, h, w, tag, extra, board="host"):
     d = os.path.join(tmp, f"gen_{precision}_{tag}")
     args = [FOVEA, "compile", model, "--precision", precision, "--board", board, "--size", f"{w}x{h}", "-o", d] + extra
@@ -311,11 +320,8 @@ def tile_plans_equal_the_untiled_plan_bit_for_bit():
     int8.  At least one chain must run (else the test would compare the
     untiled code with itself)."""
     for name in zoo_models():
-        model = os.path.join(ROOT, "models", name + ".onnx")
-        h, w = (34, 50) if name.startswith("deepfocus") else (48, 80)
         with tempfile.TemporaryDirectory() as tmp:
-            fdir = os.path.join(tmp, "frames")
-            zoo_frames(name, fdir, h=h, w=w)
+            model, h, w, fdir = banded_case(name, tmp)
             q = os.path.join(tmp, "q.fvq")
             sh([FOVEA, "calibrate", model, "--frames", os.path.join(fdir, "*"), "-o", q])
             for precision in ("int8", "fp16", "fp32") if name in ("rdae8", "unet16", "deepfocus") else ("int8",):
@@ -378,11 +384,8 @@ def mixed_precision_generated_bit_exact_tiled_and_untiled():
     and with bands of 3 rows, on rdae8 and DeepFocus with a budget 1 dB above
     plain int8, which promotes some layers."""
     for name in ("rdae8", "deepfocus"):
-        model = os.path.join(ROOT, "models", name + ".onnx")
-        h, w = (34, 50) if name.startswith("deepfocus") else (48, 80)
         with tempfile.TemporaryDirectory() as tmp:
-            fdir = os.path.join(tmp, "frames")
-            zoo_frames(name, fdir, h=h, w=w)
+            model, h, w, fdir = banded_case(name, tmp)
             q = os.path.join(tmp, "q.fvq")
             out = sh([FOVEA, "calibrate", model, "--frames", os.path.join(fdir, "*"), "--budget-psnr", "0", "-o", q])
             p8 = float([l for l in out.splitlines() if l.startswith("mixed: round")][0].split("output PSNR ")[1].split(" dB")[0])
