@@ -6,6 +6,7 @@
 #include <stdatomic.h>
 #include <stdio.h>
 #include <stdlib.h>
+#include <signal.h>
 #include <string.h>
 #include <sys/stat.h>
 #include <unistd.h>
@@ -159,6 +160,32 @@ static int is_empty_dir(const char *path) {
   return empty;
 }
 
+/* Removes the temporary directories (".<name>.tmp.<pid>.<n>" beside target)
+ * that writers of the same target left when they were killed: those whose
+ * process no longer exists here.  A live process keeps its own. */
+static void remove_stale_tmp_dirs(const char *target) {
+  const char *slash = strrchr(target, '/');
+  char dir[4096], prefix[4200];
+  snprintf(dir, sizeof dir, "%.*s", slash ? (int)(slash - target) + (slash == target) : 1, slash ? target : ".");
+  if (snprintf(prefix, sizeof prefix, ".%s.tmp.", slash ? slash + 1 : target) >= (int)sizeof prefix) return;
+  DIR *dp = opendir(dir);
+  if (!dp) return;
+  const size_t plen = strlen(prefix);
+  struct dirent *de;
+  while ((de = readdir(dp))) {
+    char *end;
+    if (strncmp(de->d_name, prefix, plen)) continue;
+    long pid = strtol(de->d_name + plen, &end, 10);
+    if (end == de->d_name + plen || *end != '.' || pid <= 0 || pid == (long)getpid()) continue;
+    if (kill((pid_t)pid, 0) == 0 || errno != ESRCH) continue;
+    char path[4096 + 256 + 2];
+    struct stat sb;
+    snprintf(path, sizeof path, "%s/%s", dir, de->d_name);
+    if (lstat(path, &sb) == 0 && S_ISDIR(sb.st_mode)) remove_tree(path);
+  }
+  closedir(dp);
+}
+
 /* mkdir -p of the directories above path. */
 static fv_status make_parents(const char *path, fv_error *err) {
   char buf[4096];
@@ -197,6 +224,7 @@ fv_status fv_atomic_dir_open(fv_atomic_dir *d, const char *path, int (*replaceab
   } else {
     return fv_fail(err, FV_ERR_IO, "%s: %s", d->path, strerror(errno));
   }
+  remove_stale_tmp_dirs(d->target);
   /* beside the target, so the final rename stays on one file system */
   for (int tries = 0; tries < 100; tries++) {
     fv_atomic_tmp_name(d->target, d->tmp_path, sizeof d->tmp_path);

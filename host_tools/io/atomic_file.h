@@ -33,7 +33,8 @@ fv_status fv_atomic_rename(const char *tmp, const char *path, fv_error *err);
  * `path` as it was, absent or not.  An existing `path` is replaced only when
  * it is empty or `replaceable` says it holds an earlier output (e.g. a marker
  * file): never a directory of someone else's files.  A symlink to a directory
- * keeps pointing at the new one. */
+ * keeps pointing at the new one.  Open also removes the temporary directories
+ * of earlier writers of `path` that were killed (their process is gone). */
 typedef struct fv_atomic_dir {
   char path[4096];      /* as given, for messages */
   char target[4096];    /* what is replaced: path with symlinks resolved */

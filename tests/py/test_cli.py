@@ -7,6 +7,7 @@ import shutil
 import subprocess
 import sys
 import tempfile
+import time
 
 import numpy as np
 import torch
@@ -148,6 +149,34 @@ def bad_run_inputs_leave_no_output():
         assert r.returncode == 0, r.stderr
         assert os.listdir(out) == ["color_out.npy"]
         assert not [f for f in os.listdir(out) if "tmp" in f]
+
+
+@test
+def a_killed_compile_leaves_nothing_the_next_one_keeps():
+    """fovea compile -o DIR writes into .DIR.tmp.<pid>.<n> beside DIR and
+    renames it into place.  SIGKILL in the middle leaves that directory; the
+    next compile of DIR removes it (its process is gone) and keeps one whose
+    process still runs."""
+    model = os.path.join(ROOT, "models", "rdae8.onnx")
+    with tempfile.TemporaryDirectory() as tmp:
+        out = os.path.join(tmp, "gen")
+        args = [FOVEA, "compile", model, "--precision", "fp32", "--size", "1280x720", "-o", out]
+        p = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        left = []
+        for _ in range(2000):  # until its temporary directory holds something
+            left = glob.glob(os.path.join(tmp, ".gen.tmp.*"))
+            if left and os.listdir(left[0]) or p.poll() is not None:
+                break
+            time.sleep(0.005)
+        p.kill()
+        p.wait()
+        assert left, "compile finished before its temporary directory was seen"
+        assert not os.path.exists(out)
+        live = os.path.join(tmp, f".gen.tmp.{os.getpid()}.7")  # this process is alive
+        os.mkdir(live)
+        r = fovea("compile", model, "--precision", "fp32", "--size", "64x32", "-o", out)
+        assert r.returncode == 0, r.stderr
+        assert sorted(os.listdir(tmp)) == sorted(["gen", os.path.basename(live)]), os.listdir(tmp)
 
 
 @test
