@@ -101,7 +101,7 @@ def loadavg():
 # (as measured on the committed models) stops it after a round or two. A budget that all-fp16
 # cannot meet is retried halfway between all-int8 and the best round; one that all-int8 already
 # meets (mixed would be int8), 0.7 dB above all-int8 (and if that fails, as first given).
-MIXED_PSNR = {"rdae8": 47.5, "rdae16": 48.0, "rdae32": 45.5, "unet16": 48.0, "deepfocus": 56.7}
+MIXED_PSNR = {"rdae8": 47.5, "rdae16": 48.0, "rdae32": 45.5, "unet16": 48.0, "deepfocus": 51.5}
 
 ROUND = re.compile(r"mixed: round (\d+): (\d+) layers fp16, output PSNR ([-0-9.inf]+) dB, cost ([0-9.]+) of all-int8")
 

@@ -199,7 +199,10 @@ def zoo_fp16_generated_bit_exact_under_qemu_and_half_the_arena():
     """fp16 generated code on the Arm boards equals `fovea run --precision fp16`
     bit for bit: the neonfp16 convolution on cortex-a76 and cortex-a53, the REF
     one on armv7 (no __fp16 in its flags).  Its arena, binary16 storage, is at
-    most 0.6x the fp32 one (the float32 model edges and int8 nothing else)."""
+    most 0.6x the fp32 one (the float32 model edges and int8 nothing else),
+    both untiled: the same schedule, so that the ratio is the storage's alone
+    (tiled, each precision and board picks its own bands, or none: DeepFocus at
+    64x48 tiles in fp32 on the host and not in fp16 on the Arm boards)."""
     for name in ["rdae8", "deepfocus"]:
         model = os.path.join(ROOT, "models", name + ".onnx")
         with tempfile.TemporaryDirectory() as tmp:
@@ -207,13 +210,15 @@ def zoo_fp16_generated_bit_exact_under_qemu_and_half_the_arena():
             zoo_frames(name, fdir, count=2)
             ref = os.path.join(tmp, "ref")
             sh([FOVEA, "run", model, "--precision", "fp16", "--frames", os.path.join(fdir, "*"), "--out", ref])
-            d32 = compile_model(model, "fp32", None, tmp, 48, 64)
+            d32, _ = compile_tiled(model, "fp32", None, tmp, 48, 64, "untiled32", ["--untiled"])
             for board in ([] if SANITIZE else ["a76", "a53", "armv7"]):
+                d16, _ = compile_tiled(model, "fp16", None, tmp, 48, 64, "untiled16", ["--untiled"], board=board)
+                assert arena_bytes(d16) <= 0.6 * arena_bytes(d32), f"{name}: fp16 arena {arena_bytes(d16)} vs fp32 {arena_bytes(d32)}"
+                shutil.rmtree(d16)
                 d = compile_model(model, "fp16", None, tmp, 48, 64, board)
                 isa = "FV_ISA_REF" if board == "armv7" else "FV_ISA_NEONFP16"
                 with open(os.path.join(d, "model.c")) as f:
                     assert f"run_conv_f16(ctx, {isa}," in f.read(), f"{name} fp16 on {board}: not the {isa} convolution"
-                assert arena_bytes(d) <= 0.6 * arena_bytes(d32), f"{name}: fp16 arena {arena_bytes(d)} vs fp32 {arena_bytes(d32)}"
                 qemu = build(d, board)
                 out = os.path.join(tmp, f"out_{board}")
                 run_generated(d, os.path.join(fdir, "*"), out, qemu)
