@@ -121,6 +121,17 @@ void fv_space_to_depth_rows_ref(fv_shuffle_order order, int block, int c, int h,
 void fv_depth_to_space_rows_ref(fv_shuffle_order order, int block, int c, int h, int w, size_t elem, const void *x,
                                 fv_rows_view xv, void *y, fv_rows_view yv, int oy0, int oy1);
 
+/* Output rows [oy0, oy1) of fv_pool2d_{f32,f16}_ref and fv_resize_nearest_ref
+ * over views, bit for bit the whole-tensor kernels' rows (the same loop: the
+ * whole forms are these over {0, in_h} and {0, out_h}); x must hold the input
+ * rows they read. */
+void fv_pool2d_f32_rows_ref(const fv_pool2d_params *p, const float *x, fv_rows_view xv, float *y, fv_rows_view yv,
+                            int oy0, int oy1);
+void fv_pool2d_f16_rows_ref(const fv_pool2d_params *p, const uint16_t *x, fv_rows_view xv, uint16_t *y,
+                            fv_rows_view yv, int oy0, int oy1);
+void fv_resize_nearest_rows_ref(const fv_resize_params *p, size_t elem, const void *x, fv_rows_view xv, void *y,
+                                fv_rows_view yv, int oy0, int oy1);
+
 /* Copies x (dims x_dims) into y at offset `offset` along `axis` of y_dims (4-D). */
 void fv_concat_part_ref(const void *x, const int64_t x_dims[4], int axis, int64_t offset,
                         void *y, const int64_t y_dims[4], size_t elem);

@@ -37,3 +37,8 @@ void fv_maxpool2x2_s8_avx2(const int8_t *x, int in_h, int in_w, int8_t *y, int o
 }
 
 #endif
+
+void fv_maxpool2x2_s8_rows_avx2(const int8_t *x, fv_rows_view xv, int in_w, int8_t *y, fv_rows_view yv, int out_w, int c,
+                                int oy0, int oy1) {
+  fv_maxpool2x2_s8_rows_with(fv_maxpool2x2_s8_avx2, x, xv, in_w, y, yv, out_w, c, oy0, oy1);
+}

@@ -13,3 +13,8 @@ void fv_maxpool2x2_s8_scalar(const int8_t *x, int in_h, int in_w, int8_t *y, int
       yr[ox] = max8(max8(x0[2 * ox], x0[2 * ox + 1]), max8(x1[2 * ox], x1[2 * ox + 1]));
   }
 }
+
+void fv_maxpool2x2_s8_rows_scalar(const int8_t *x, fv_rows_view xv, int in_w, int8_t *y, fv_rows_view yv, int out_w, int c,
+                                  int oy0, int oy1) {
+  fv_maxpool2x2_s8_rows_with(fv_maxpool2x2_s8_scalar, x, xv, in_w, y, yv, out_w, c, oy0, oy1);
+}

@@ -39,3 +39,8 @@ void fv_resize2x_s8_avx512(const int8_t *x, int in_h, int in_w, int8_t *y, int r
 }
 
 #endif
+
+void fv_resize2x_s8_rows_avx512(const int8_t *x, fv_rows_view xv, int in_w, int8_t *y, fv_rows_view yv, int c,
+                                int oy0, int oy1) {
+  fv_resize2x_s8_rows_with(fv_resize2x_s8_avx512, x, xv, in_w, y, yv, c, oy0, oy1);
+}

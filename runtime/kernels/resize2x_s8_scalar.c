@@ -17,3 +17,8 @@ void fv_resize2x_s8_scalar(const int8_t *x, int in_h, int in_w, int8_t *y, int r
     for (int ix = 0; ix < in_w; ix++) yr[2 * ix] = yr[2 * ix + 1] = xr[ix];
   }
 }
+
+void fv_resize2x_s8_rows_scalar(const int8_t *x, fv_rows_view xv, int in_w, int8_t *y, fv_rows_view yv, int c,
+                                int oy0, int oy1) {
+  fv_resize2x_s8_rows_with(fv_resize2x_s8_scalar, x, xv, in_w, y, yv, c, oy0, oy1);
+}

@@ -26,16 +26,18 @@ int fv_resize_nearest_source(const fv_resize_params *p, int i, int in_len, int o
 /* Columns are mapped once per chunk of this many outputs (bounded stack). */
 #define NEAREST_CHUNK 1024
 
-void fv_resize_nearest_ref(const fv_resize_params *p, size_t elem, const void *x, void *y) {
+void fv_resize_nearest_rows_ref(const fv_resize_params *p, size_t elem, const void *x, fv_rows_view xv, void *y,
+                                fv_rows_view yv, int oy0, int oy1) {
   int src[NEAREST_CHUNK];
   for (int x0 = 0; x0 < p->out_w; x0 += NEAREST_CHUNK) {
     const int x1 = x0 + NEAREST_CHUNK < p->out_w ? x0 + NEAREST_CHUNK : p->out_w;
     for (int ox = x0; ox < x1; ox++) src[ox - x0] = fv_resize_nearest_source(p, ox, p->in_w, p->out_w, p->scale_w);
     for (int c = 0; c < p->c; c++) {
-      const char *xc = (const char *)x + (size_t)c * p->in_h * p->in_w * elem;
-      for (int oy = 0; oy < p->out_h; oy++) {
-        const char *row = xc + (size_t)fv_resize_nearest_source(p, oy, p->in_h, p->out_h, p->scale_h) * p->in_w * elem;
-        char *yr = (char *)y + (((size_t)c * p->out_h + oy) * p->out_w + x0) * elem;
+      const char *xc = (const char *)x + (size_t)c * xv.rows * p->in_w * elem;
+      for (int oy = oy0; oy < oy1; oy++) {
+        const int iy = fv_resize_nearest_source(p, oy, p->in_h, p->out_h, p->scale_h);
+        const char *row = xc + (size_t)(iy - xv.row0) * p->in_w * elem;
+        char *yr = (char *)y + (((size_t)c * yv.rows + (size_t)(oy - yv.row0)) * p->out_w + x0) * elem;
         if (elem == 1)
           for (int ox = x0; ox < x1; ox++) yr[ox - x0] = row[src[ox - x0]];
         else if (elem == 2)  /* binary16 */
@@ -47,6 +49,10 @@ void fv_resize_nearest_ref(const fv_resize_params *p, size_t elem, const void *x
       }
     }
   }
+}
+
+void fv_resize_nearest_ref(const fv_resize_params *p, size_t elem, const void *x, void *y) {
+  fv_resize_nearest_rows_ref(p, elem, x, (fv_rows_view){0, p->in_h}, y, (fv_rows_view){0, p->out_h}, 0, p->out_h);
 }
 
 static int nearest_index(fv_resize_nearest mode, float s, int len) {

@@ -46,6 +46,11 @@
                               int r1);                                                                           \
   /* nearest resize by exactly 2 (y[oy][ox] = x[oy/2][ox/2]): output rows [r0, r1) of c * 2 in_h */             \
   void fv_resize2x_s8_##isa(const int8_t *x, int in_h, int in_w, int8_t *y, int r0, int r1);                    \
+  /* the two above over views (fv_rows_view): output rows [oy0, oy1) of c channels */                           \
+  void fv_maxpool2x2_s8_rows_##isa(const int8_t *x, fv_rows_view xv, int in_w, int8_t *y, fv_rows_view yv,       \
+                                   int out_w, int c, int oy0, int oy1);                                          \
+  void fv_resize2x_s8_rows_##isa(const int8_t *x, fv_rows_view xv, int in_w, int8_t *y, fv_rows_view yv, int c, \
+                                 int oy0, int oy1);                                                              \
   /* fv_binary_f32_ref for ADD, SUB, MUL, DIV, MAX, MIN on n elements (steps as fv_add_s8) */                  \
   void fv_binary_f32_##isa(fv_binary_op op, const float *a, int a_step, const float *b, int b_step, float *y,    \
                            size_t n);                                                                            \
@@ -64,6 +69,35 @@ void fv_depth_to_space_scalar(fv_shuffle_order order, int block, int c, int h, i
 void fv_space_to_depth_avx2(fv_shuffle_order order, int block, int c, int h, int w, size_t elem, const void *x, void *y);
 void fv_space_to_depth_avx512(fv_shuffle_order order, int block, int c, int h, int w, size_t elem, const void *x, void *y);
 void fv_space_to_depth_neon(fv_shuffle_order order, int block, int c, int h, int w, size_t elem, const void *x, void *y);
+
+/* The row-view forms, one channel at a time through the whole-tensor kernel k
+ * of the same ISA: the band's rows of a channel are a tensor of one channel
+ * (pooling reads input rows [2 oy0, 2 oy1), resizing rows [oy0/2, (oy1-1)/2 + 1)). */
+typedef void fv_maxpool2x2_s8_fn(const int8_t *x, int in_h, int in_w, int8_t *y, int out_h, int out_w, int r0, int r1);
+typedef void fv_resize2x_s8_fn(const int8_t *x, int in_h, int in_w, int8_t *y, int r0, int r1);
+
+static inline void fv_maxpool2x2_s8_rows_with(fv_maxpool2x2_s8_fn *k, const int8_t *x, fv_rows_view xv, int in_w,
+                                              int8_t *y, fv_rows_view yv, int out_w, int c, int oy0, int oy1) {
+  if (oy0 >= oy1) return;
+  for (int ch = 0; ch < c; ch++)
+    k(x + ((size_t)ch * xv.rows + (size_t)(2 * oy0 - xv.row0)) * in_w, 2 * (oy1 - oy0), in_w,
+      y + ((size_t)ch * yv.rows + (size_t)(oy0 - yv.row0)) * out_w, oy1 - oy0, out_w, 0, oy1 - oy0);
+}
+
+static inline void fv_resize2x_s8_rows_with(fv_resize2x_s8_fn *k, const int8_t *x, fv_rows_view xv, int in_w,
+                                            int8_t *y, fv_rows_view yv, int c, int oy0, int oy1) {
+  for (int ch = 0; ch < c; ch++) {
+    const int8_t *xc = x + (size_t)ch * xv.rows * in_w;
+    int8_t *yc = y + (size_t)ch * yv.rows * 2 * in_w;
+    int a = oy0;
+    if ((a & 1) && a < oy1) {  /* an odd first row: the second of its pair, alone */
+      k(xc + (size_t)(a / 2 - xv.row0) * in_w, 1, in_w, yc + (size_t)(a - yv.row0) * 2 * in_w, 0, 1);
+      a++;
+    }
+    if (a < oy1)  /* from an even row: pairs, the last one maybe half */
+      k(xc + (size_t)(a / 2 - xv.row0) * in_w, (oy1 - a + 1) / 2, in_w, yc + (size_t)(a - yv.row0) * 2 * in_w, 0, oy1 - a);
+  }
+}
 
 /* One entry of a requantization table: the reference's clamp(out_zp + requant(q - in_zp)).
  * The table holds all 256 inputs, also those absent from the data; the sum wraps as

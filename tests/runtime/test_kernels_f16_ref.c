@@ -104,6 +104,22 @@ static void test_pool(void **state) {
     fv_pool2d_f32_ref(p, xf, want);
     fv_pool2d_f16_ref(p, x, y);
     expect_rounded(want, y, ny, "pool");
+    /* the row form over views: every band, from just its input rows (garbage around them), is those rows of y */
+    uint16_t *xb = malloc(2 * (size_t)p->c * (p->in_h + 2) * p->in_w), *yb = malloc(2 * (size_t)p->c * (p->out_h + 2) * p->out_w);
+    for (int y0 = 0; y0 < p->out_h; y0++)
+      for (int y1 = y0 + 1; y1 <= p->out_h; y1++) {
+        int lo = y0 * p->stride_h - p->pad_top, hi = (y1 - 1) * p->stride_h - p->pad_top + p->k_h;
+        lo = lo < 0 ? 0 : lo, hi = hi > p->in_h ? p->in_h : hi;
+        const fv_rows_view xv = {lo - 1, hi - lo + 2}, yv = {y0 - 1, y1 - y0 + 2};
+        for (size_t k = 0; k < (size_t)p->c * xv.rows * p->in_w; k++) xb[k] = 0x7bff;  /* 65504 */
+        for (int ch = 0; ch < p->c; ch++)
+          memcpy(xb + ((size_t)ch * xv.rows + 1) * p->in_w, x + ((size_t)ch * p->in_h + lo) * p->in_w, 2 * (size_t)(hi - lo) * p->in_w);
+        fv_pool2d_f16_rows_ref(p, xb, xv, yb, yv, y0, y1);
+        for (int ch = 0; ch < p->c; ch++)
+          assert_memory_equal(yb + ((size_t)ch * yv.rows + 1) * p->out_w, y + ((size_t)ch * p->out_h + y0) * p->out_w,
+                              2 * (size_t)(y1 - y0) * p->out_w);
+      }
+    free(xb), free(yb);
     free(x), free(xf), free(y), free(want);
   }
 }

@@ -201,6 +201,86 @@ static void test_shuffle_rows_match_whole(void **state) {
   free(x), free(s), free(d), free(xb), free(yb);
 }
 
+/* Rows [r0, r1) of c planes of h x w elements of `elem` bytes into a buffer that holds rows v. */
+static void copy_rows_bytes(const void *x, int c, int h, int w, size_t elem, fv_rows_view v, int r0, int r1, void *buf) {
+  for (int ch = 0; ch < c; ch++)
+    for (int r = r0; r < r1; r++)
+      memcpy((char *)buf + (((size_t)ch * v.rows + (size_t)(r - v.row0)) * w) * elem,
+             (const char *)x + (((size_t)ch * h + r) * w) * elem, elem * w);
+}
+
+/* Checks rows [y0, y1) of a band buffer yb (view yv, 2 rows before y0, 1
+ * after) against the whole tensor, and that the rows around them are
+ * untouched (0x5a). */
+static void check_band_rows(const void *yb, fv_rows_view yv, const void *whole, int c, int h, int w, size_t elem, int y0,
+                            int y1) {
+  const size_t row = (size_t)w * elem;
+  for (int ch = 0; ch < c; ch++) {
+    const char *b = (const char *)yb + (size_t)ch * yv.rows * row;
+    assert_memory_equal(b + (size_t)(y0 - yv.row0) * row, (const char *)whole + ((size_t)ch * h + y0) * row, row * (y1 - y0));
+    for (size_t i = 0; i < row * 2; i++) assert_int_equal((unsigned char)b[i], 0x5a);
+    for (size_t i = 0; i < row; i++) assert_int_equal((unsigned char)b[(size_t)(y1 - yv.row0) * row + i], 0x5a);
+  }
+}
+
+/* Pooling and nearest resizing over views: every band of output rows, from a
+ * buffer holding just the input rows it reads (and huge values around them:
+ * a max would pick them up), equals the whole-tensor kernel's rows. */
+static void test_pool_resize_rows_match_whole(void **state) {
+  (void)state;
+  const fv_pool2d_params ps[] = {
+      {FV_POOL_MAX, 3, 9, 13, 4, 6, 2, 2, 2, 2, 0, 0, 0},  {FV_POOL_MAX, 2, 8, 10, 4, 5, 2, 2, 2, 2, 0, 0, 0},
+      {FV_POOL_MAX, 5, 7, 11, 7, 11, 3, 3, 1, 1, 1, 1, 0}, {FV_POOL_AVG, 3, 9, 13, 5, 7, 3, 3, 2, 2, 1, 1, 1},
+      {FV_POOL_AVG, 2, 8, 9, 8, 9, 3, 3, 1, 1, 1, 1, 0},
+  };
+  for (size_t i = 0; i < sizeof ps / sizeof ps[0]; i++) {
+    const fv_pool2d_params *p = &ps[i];
+    const size_t nx = (size_t)p->c * p->in_h * p->in_w, ny = (size_t)p->c * p->out_h * p->out_w;
+    float *x = random_buf(nx), *want = malloc(sizeof *want * ny);
+    float *xb = malloc(sizeof *xb * p->c * (p->in_h + 2) * p->in_w), *yb = malloc(sizeof *yb * p->c * (p->out_h + 3) * p->out_w);
+    fv_pool2d_f32_ref(p, x, want);
+    for (int y0 = 0; y0 < p->out_h; y0++)
+      for (int y1 = y0 + 1; y1 <= p->out_h; y1++) {
+        int lo = y0 * p->stride_h - p->pad_top, hi = (y1 - 1) * p->stride_h - p->pad_top + p->k_h;
+        lo = lo < 0 ? 0 : lo, hi = hi > p->in_h ? p->in_h : hi;
+        const fv_rows_view xv = {lo - 1, hi - lo + 2}, yv = {y0 - 2, y1 - y0 + 3};
+        for (size_t k = 0; k < (size_t)p->c * xv.rows * p->in_w; k++) xb[k] = 1e30f;
+        memset(yb, 0x5a, sizeof *yb * p->c * yv.rows * p->out_w);
+        copy_rows_bytes(x, p->c, p->in_h, p->in_w, sizeof *x, xv, lo, hi, xb);
+        fv_pool2d_f32_rows_ref(p, xb, xv, yb, yv, y0, y1);
+        check_band_rows(yb, yv, want, p->c, p->out_h, p->out_w, sizeof *yb, y0, y1);
+      }
+    free(x), free(want), free(xb), free(yb);
+  }
+  const fv_resize_params rs[] = {
+      {FV_RESIZE_NEAREST, FV_COORD_ASYMMETRIC, FV_NEAREST_FLOOR, 3, 5, 7, 10, 14, 2.0f, 2.0f},
+      {FV_RESIZE_NEAREST, FV_COORD_HALF_PIXEL, FV_NEAREST_ROUND_PREFER_FLOOR, 2, 4, 3, 8, 6, 2.0f, 2.0f},
+      {FV_RESIZE_NEAREST, FV_COORD_HALF_PIXEL, FV_NEAREST_ROUND_PREFER_FLOOR, 2, 4, 5, 11, 7, 11.0f / 4, 7.0f / 5},
+  };
+  const size_t elems[3] = {1, 2, 4};
+  for (size_t i = 0; i < sizeof rs / sizeof rs[0]; i++)
+    for (int e = 0; e < 3; e++) {
+      const fv_resize_params *p = &rs[i];
+      const size_t elem = elems[e], nx = (size_t)p->c * p->in_h * p->in_w, ny = (size_t)p->c * p->out_h * p->out_w;
+      unsigned char *x = malloc(nx * elem), *want = malloc(ny * elem);
+      unsigned char *xb = malloc(elem * p->c * (p->in_h + 2) * p->in_w), *yb = malloc(elem * p->c * (p->out_h + 3) * p->out_w);
+      for (size_t k = 0; k < nx * elem; k++) x[k] = (unsigned char)(frand() * 127.0f);
+      fv_resize_nearest_ref(p, elem, x, want);
+      for (int y0 = 0; y0 < p->out_h; y0++)
+        for (int y1 = y0 + 1; y1 <= p->out_h; y1++) {
+          const int lo = fv_resize_nearest_source(p, y0, p->in_h, p->out_h, p->scale_h);
+          const int hi = fv_resize_nearest_source(p, y1 - 1, p->in_h, p->out_h, p->scale_h) + 1;
+          const fv_rows_view xv = {lo - 1, hi - lo + 2}, yv = {y0 - 2, y1 - y0 + 3};
+          memset(xb, 0xa5, elem * p->c * xv.rows * p->in_w);
+          memset(yb, 0x5a, elem * p->c * yv.rows * p->out_w);
+          copy_rows_bytes(x, p->c, p->in_h, p->in_w, elem, xv, lo, hi, xb);
+          fv_resize_nearest_rows_ref(p, elem, xb, xv, yb, yv, y0, y1);
+          check_band_rows(yb, yv, want, p->c, p->out_h, p->out_w, elem, y0, y1);
+        }
+      free(x), free(want), free(xb), free(yb);
+    }
+}
+
 static void test_pad_slice_concat_roundtrip(void **state) {
   (void)state;
   int64_t xd[4] = {1, 3, 5, 4}, before[4] = {0, 1, 2, 1}, pd[4] = {1, 5, 8, 7};
@@ -244,7 +324,7 @@ int main(void) {
   const struct CMUnitTest tests[] = {
       cmocka_unit_test(test_conv_matches_im2col),     cmocka_unit_test(test_pool_brute_force),
       cmocka_unit_test(test_resize_known_values),     cmocka_unit_test(test_shuffles_invert_each_other),
-      cmocka_unit_test(test_shuffle_rows_match_whole),
+      cmocka_unit_test(test_shuffle_rows_match_whole), cmocka_unit_test(test_pool_resize_rows_match_whole),
       cmocka_unit_test(test_pad_slice_concat_roundtrip), cmocka_unit_test(test_binary_broadcast_and_unary),
   };
   return cmocka_run_group_tests(tests, NULL, NULL);

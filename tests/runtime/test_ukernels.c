@@ -276,6 +276,75 @@ static void test_resize2x(void **state) {
   }
 }
 
+/* The row-view forms: a random band of output rows of random channels, from a
+ * buffer holding just the input rows it reads (random rows around them), into
+ * one holding just its rows (a 0x5a row either side, left alone), against the
+ * whole-tensor reference. */
+typedef void (*pool_rows_fn)(const int8_t *, fv_rows_view, int, int8_t *, fv_rows_view, int, int, int, int);
+static const pool_rows_fn pool_rows_fns[NV] = {fv_maxpool2x2_s8_rows_scalar, fv_maxpool2x2_s8_rows_avx2,
+                                               fv_maxpool2x2_s8_rows_avx512, fv_maxpool2x2_s8_rows_neon};
+typedef void (*resize_rows_fn)(const int8_t *, fv_rows_view, int, int8_t *, fv_rows_view, int, int, int);
+static const resize_rows_fn resize_rows_fns[NV] = {fv_resize2x_s8_rows_scalar, fv_resize2x_s8_rows_avx2,
+                                                   fv_resize2x_s8_rows_avx512, fv_resize2x_s8_rows_neon};
+
+/* rows [r0, r1) of c planes of h x w into buf, which holds rows v; the rest of buf random */
+static void rows_in(const int8_t *x, int c, int h, int w, fv_rows_view v, int r0, int r1, int8_t *buf) {
+  fill_s8(buf, (size_t)c * v.rows * w, 0);
+  for (int ch = 0; ch < c; ch++)
+    memcpy(buf + ((size_t)ch * v.rows + (size_t)(r0 - v.row0)) * w, x + ((size_t)ch * h + r0) * w, (size_t)(r1 - r0) * w);
+}
+
+static void check_rows(const int8_t *yb, fv_rows_view yv, const int8_t *want, int c, int h, int w, int y0, int y1,
+                       const char *what, int v) {
+  for (int ch = 0; ch < c; ch++) {
+    const int8_t *b = yb + (size_t)ch * yv.rows * w;
+    check_s8(b + (size_t)(y0 - yv.row0) * w, want + ((size_t)ch * h + y0) * w, (size_t)(y1 - y0) * w, what, v);
+    for (int i = 0; i < w; i++) {
+      assert_int_equal(b[i], 0x5a);
+      assert_int_equal(b[(size_t)(y1 - yv.row0) * w + i], 0x5a);
+    }
+  }
+}
+
+static void test_pool_resize_rows(void **state) {
+  (void)state;
+  for (int it = 0; it < 300; it++) {
+    const int c = rnd_range(1, 4), in_h = rnd_range(2, 13), in_w = it < 40 ? it + 2 : rnd_range(2, 300);
+    const int out_h = in_h / 2, out_w = in_w / 2, y0 = rnd_range(0, out_h - 1), y1 = rnd_range(y0 + 1, out_h);
+    const fv_pool2d_params p = {FV_POOL_MAX, c, in_h, in_w, out_h, out_w, 2, 2, 2, 2, 0, 0, 0};
+    const size_t nx = (size_t)c * in_h * in_w, ny = (size_t)c * out_h * out_w;
+    int8_t *x = xmalloc(nx), *want = xmalloc(ny), *xb = xmalloc(nx + (size_t)4 * c * in_w), *yb = xmalloc(ny + (size_t)2 * c * out_w);
+    fill_s8(x, nx, it % 6 == 0);
+    fv_pool2d_s8_ref(&p, 0, NULL, 0, x, want);
+    const fv_rows_view xv = {2 * y0 - rnd_range(0, 2), 2 * (y1 - y0) + 2}, yv = {y0 - 1, y1 - y0 + 2};
+    rows_in(x, c, in_h, in_w, xv, 2 * y0, 2 * y1, xb);
+    for (int v = 0; v < NV; v++) {
+      memset(yb, 0x5a, (size_t)c * yv.rows * out_w);
+      pool_rows_fns[v](xb, xv, in_w, yb, yv, out_w, c, y0, y1);
+      check_rows(yb, yv, want, c, out_h, out_w, y0, y1, "maxpool2x2 rows", v);
+    }
+    free(x), free(want), free(xb), free(yb);
+  }
+  for (int it = 0; it < 300; it++) {
+    const int c = rnd_range(1, 4), in_h = rnd_range(1, 9), in_w = it < 40 ? it + 1 : rnd_range(1, 200);
+    const int out_h = 2 * in_h, out_w = 2 * in_w, y0 = rnd_range(0, out_h - 1), y1 = rnd_range(y0 + 1, out_h);
+    const fv_resize_params p = {FV_RESIZE_NEAREST, FV_COORD_ASYMMETRIC, FV_NEAREST_FLOOR, c, in_h, in_w, out_h, out_w, 2.0f, 2.0f};
+    const size_t nx = (size_t)c * in_h * in_w, ny = 4 * nx;
+    int8_t *x = xmalloc(nx), *want = xmalloc(ny), *xb = xmalloc(nx + (size_t)4 * c * in_w), *yb = xmalloc(ny + (size_t)2 * c * out_w);
+    fill_s8(x, nx, 0);
+    fv_resize_nearest_ref(&p, 1, x, want);
+    const int i0 = y0 / 2, i1 = (y1 - 1) / 2 + 1;  /* the input rows the band reads */
+    const fv_rows_view xv = {i0 - rnd_range(0, 2), i1 - i0 + 2}, yv = {y0 - 1, y1 - y0 + 2};
+    rows_in(x, c, in_h, in_w, xv, i0, i1, xb);
+    for (int v = 0; v < NV; v++) {
+      memset(yb, 0x5a, (size_t)c * yv.rows * out_w);
+      resize_rows_fns[v](xb, xv, in_w, yb, yv, c, y0, y1);
+      check_rows(yb, yv, want, c, out_h, out_w, y0, y1, "resize2x rows", v);
+    }
+    free(x), free(want), free(xb), free(yb);
+  }
+}
+
 /* --- float elementwise -------------------------------------------------------- */
 
 typedef void (*binary_fn)(fv_binary_op, const float *, int, const float *, int, float *, size_t);
@@ -384,6 +453,7 @@ int main(void) {
   const struct CMUnitTest tests[] = {
       cmocka_unit_test(test_requantize), cmocka_unit_test(test_lut),          cmocka_unit_test(test_add),
       cmocka_unit_test(test_quantize),   cmocka_unit_test(test_maxpool),      cmocka_unit_test(test_resize2x),
+      cmocka_unit_test(test_pool_resize_rows),
       cmocka_unit_test(test_binary_f32), cmocka_unit_test(test_unary_f32),    cmocka_unit_test(test_shuffle),
   };
   return cmocka_run_group_tests(tests, NULL, NULL);
