@@ -38,12 +38,15 @@ enum family {
   /* the optimized kernels of runtime/kernels/ukernels.h: <op>_scalar.c and <op>_<isa>.c each */
   K_UK_REQUANT = 1 << 16, K_UK_ADD = 1 << 17, K_UK_QUANT = 1 << 18, K_UK_POOL = 1 << 19, K_UK_RESIZE = 1 << 20,
   K_UK_BINARY = 1 << 21, K_UK_SHUFFLE = 1 << 22,
+  K_UK_POOL_ROWS = 1 << 23, K_UK_RESIZE_ROWS = 1 << 24,  /* their row-view forms, called directly in a band */
 };
-#define K_UK_ANY (K_UK_REQUANT | K_UK_ADD | K_UK_QUANT | K_UK_POOL | K_UK_RESIZE | K_UK_BINARY | K_UK_SHUFFLE)
+#define K_UK_DIRECT (K_UK_SHUFFLE | K_UK_POOL_ROWS | K_UK_RESIZE_ROWS)  /* not through run_uk */
+#define K_UK_ANY (K_UK_REQUANT | K_UK_ADD | K_UK_QUANT | K_UK_POOL | K_UK_RESIZE | K_UK_BINARY | K_UK_DIRECT)
 
 static const struct { unsigned family; const char *op; } uk_files[] = {
     {K_UK_REQUANT, "requantize_s8"}, {K_UK_ADD, "add_s8"},         {K_UK_QUANT, "quantize_s8"},
-    {K_UK_POOL, "maxpool2x2_s8"},    {K_UK_RESIZE, "resize2x_s8"}, {K_UK_BINARY, "binary_f32"},
+    {K_UK_POOL | K_UK_POOL_ROWS, "maxpool2x2_s8"}, {K_UK_RESIZE | K_UK_RESIZE_ROWS, "resize2x_s8"},
+    {K_UK_BINARY, "binary_f32"},
     {K_UK_SHUFFLE, "shuffle"},
 };
 
@@ -462,6 +465,16 @@ static int uk_plane_step(const int64_t d[4], const int64_t y[4]) {
   return st;
 }
 
+/* Whether int8 pooling node n runs the 2x2/2 max pooling ukernel. */
+static int s8_pool_fast(const fv_graph *g, const fv_node *n) {
+  int64_t xd[4], yd[4];
+  dims4(g, n->inputs[0], xd);
+  dims4(g, n->outputs[0], yd);
+  return n->op == FV_OP_MAXPOOL && n->attrs.kernel[0] == 2 && n->attrs.kernel[1] == 2 && n->attrs.stride[0] == 2 &&
+         n->attrs.stride[1] == 2 && n->attrs.pads[0] == 0 && n->attrs.pads[1] == 0 && yd[2] == xd[2] / 2 &&
+         yd[3] == xd[3] / 2 && xd[0] == 1;
+}
+
 /* Whether a nearest Resize is an exact 2x upsampling (every source index i / 2). */
 static int resize_is_2x(const fv_resize_params *p) {
   if (p->mode != FV_RESIZE_NEAREST || p->out_h != 2 * p->in_h || p->out_w != 2 * p->in_w) return 0;
@@ -607,9 +620,7 @@ static fv_status emit_node(emitter *e, int ni, fv_error *err) {
             n->op == FV_OP_MAXPOOL ? "FV_POOL_MAX" : "FV_POOL_AVG", (int)xd[1], (int)xd[2], (int)xd[3], (int)yd[2],
             (int)yd[3], n->attrs.kernel[0], n->attrs.kernel[1], n->attrs.stride[0], n->attrs.stride[1], n->attrs.pads[0],
             n->attrs.pads[1], n->attrs.count_include_pad);
-    if (s8 && n->op == FV_OP_MAXPOOL && n->attrs.kernel[0] == 2 && n->attrs.kernel[1] == 2 && n->attrs.stride[0] == 2 &&
-        n->attrs.stride[1] == 2 && n->attrs.pads[0] == 0 && n->attrs.pads[1] == 0 && yd[2] == xd[2] / 2 &&
-        yd[3] == xd[3] / 2 && xd[0] == 1) {
+    if (s8 && s8_pool_fast(g, n)) {
       fprintf(c, "    const uk_call u = {.kind = UK_POOL, .x = %s, .y = %s, .in_h = %d, .in_w = %d, .out_h = %d, .out_w = %d};\n"
                  "    run_uk(ctx, &u, %d, 1);\n", x, y, (int)xd[2], (int)xd[3], (int)yd[2], (int)yd[3], (int)(yd[1] * yd[2]));
       e->used |= K_UK_POOL;
@@ -886,12 +897,15 @@ static int band_ok(const emitter *e, const fv_node *n) {
     if (s8) return !n->s8 || s8_conv_fast(e, n);
     return n->precision == FV_STORE_F16 || e->f32_isa != FV_ISA_REF;
   case FV_OP_SPACE_TO_DEPTH: case FV_OP_DEPTH_TO_SPACE: return 1;
+  case FV_OP_MAXPOOL: case FV_OP_AVGPOOL:  /* int8: the 2x2/2 max ukernel only (fv_pool2d_s8_ref has no row form) */
+    return s8 ? s8_pool_fast(g, n) : 1;
+  case FV_OP_RESIZE: case FV_OP_UPSAMPLE:  /* linear has no row form */
+    return n->attrs.resize_mode == FV_RESIZE_NEAREST;
   case FV_OP_CONCAT:
     return n->attrs.axis + (4 - g->tensors[n->outputs[0]].rank) == 1;
   case FV_OP_CONVERT: case FV_OP_IDENTITY: case FV_OP_SANITIZE: break;
   default:
-    if (n->op == FV_OP_BATCHNORM || n->op == FV_OP_MAXPOOL || n->op == FV_OP_AVGPOOL || n->op == FV_OP_RESIZE ||
-        n->op == FV_OP_UPSAMPLE || n->op == FV_OP_PAD || n->op == FV_OP_SLICE)
+    if (n->op == FV_OP_BATCHNORM || n->op == FV_OP_PAD || n->op == FV_OP_SLICE)
       return 0;
   }
   for (int k = 0; k < n->num_inputs && k < 2; k++) {  /* elementwise: same dims, one value or one plane */
@@ -1096,6 +1110,50 @@ static fv_status emit_band_node(emitter *e, int ni, const fv_tile_chain *ch, fv_
             n->attrs.order == FV_SHUFFLE_CRD ? "FV_SHUFFLE_CRD" : "FV_SHUFFLE_DCR", n->attrs.block, (int)xd[1], (int)xd[2],
             (int)xd[3], elem_bytes(n->precision), x.ptr, x.row0, x.rows, y.ptr, y.row0, y.rows, 2 * k, 2 * k + 1);
     e->used |= K_SHUFFLE;
+    break;
+  }
+  case FV_OP_MAXPOOL:
+  case FV_OP_AVGPOOL: {  /* the whole-tensor kernels' row forms (layer by layer: emit_node) */
+    int64_t xd[4], yd[4];
+    dims4(g, n->inputs[0], xd);
+    dims4(g, n->outputs[0], yd);
+    if (s8) {
+      fprintf(c, "      fv_maxpool2x2_s8_rows_%s(%s, (fv_rows_view){%s, %lld}, %d, %s, (fv_rows_view){%s, %lld}, %d, %d, r[%d], r[%d]);\n",
+              e->uk_isa, x.ptr, x.row0, x.rows, (int)xd[3], y.ptr, y.row0, y.rows, (int)yd[3], (int)yd[1], 2 * k, 2 * k + 1);
+      e->used |= K_UK_POOL_ROWS;
+      break;
+    }
+    fprintf(c, "      static const fv_pool2d_params p = {%s, %d, %d, %d, %d, %d, %d, %d, %d, %d, %d, %d, %d};\n",
+            n->op == FV_OP_MAXPOOL ? "FV_POOL_MAX" : "FV_POOL_AVG", (int)xd[1], (int)xd[2], (int)xd[3], (int)yd[2],
+            (int)yd[3], n->attrs.kernel[0], n->attrs.kernel[1], n->attrs.stride[0], n->attrs.stride[1], n->attrs.pads[0],
+            n->attrs.pads[1], n->attrs.count_include_pad);
+    fprintf(c, "      fv_pool2d_%s_rows_ref(&p, %s, (fv_rows_view){%s, %lld}, %s, (fv_rows_view){%s, %lld}, r[%d], r[%d]);\n",
+            n->precision == FV_STORE_F16 ? "f16" : "f32", x.ptr, x.row0, x.rows, y.ptr, y.row0, y.rows, 2 * k, 2 * k + 1);
+    e->used |= K_POOL_F32;
+    break;
+  }
+  case FV_OP_RESIZE:
+  case FV_OP_UPSAMPLE: {
+    int64_t xd[4], yd[4];
+    dims4(g, n->inputs[0], xd);
+    dims4(g, n->outputs[0], yd);
+    const fv_resize_params rp = {n->attrs.resize_mode, n->attrs.coord, n->attrs.nearest, (int)xd[1], (int)xd[2], (int)xd[3],
+                                 (int)yd[2], (int)yd[3], n->attrs.scale_h, n->attrs.scale_w};
+    if (elem_bytes(n->precision) == 1 && resize_is_2x(&rp)) {
+      fprintf(c, "      fv_resize2x_s8_rows_%s(%s, (fv_rows_view){%s, %lld}, %d, %s, (fv_rows_view){%s, %lld}, %d, r[%d], r[%d]);\n",
+              e->uk_isa, x.ptr, x.row0, x.rows, (int)xd[3], y.ptr, y.row0, y.rows, (int)yd[1], 2 * k, 2 * k + 1);
+      e->used |= K_UK_RESIZE_ROWS;
+      break;
+    }
+    fprintf(c, "      static const fv_resize_params p = {%d, %d, %d, %d, %d, %d, %d, %d, ", (int)n->attrs.resize_mode,
+            (int)n->attrs.coord, (int)n->attrs.nearest, (int)xd[1], (int)xd[2], (int)xd[3], (int)yd[2], (int)yd[3]);
+    print_float(c, n->attrs.scale_h);
+    fputs(", ", c);
+    print_float(c, n->attrs.scale_w);
+    fputs("};\n", c);
+    fprintf(c, "      fv_resize_nearest_rows_ref(&p, %d, %s, (fv_rows_view){%s, %lld}, %s, (fv_rows_view){%s, %lld}, r[%d], r[%d]);\n",
+            elem_bytes(n->precision), x.ptr, x.row0, x.rows, y.ptr, y.row0, y.rows, 2 * k, 2 * k + 1);
+    e->used |= K_RESIZE;
     break;
   }
   case FV_OP_CONCAT: {
@@ -1413,7 +1471,7 @@ fv_status fv_emit(const fv_graph *g, const fv_mem_plan *plan, const fv_emit_opts
   if (e.used & K_CONV_F32_FAST) emit_conv_runner(c, "f32", "float", "fv_conv2d_params");
   if (e.used & K_CONV_F16_FAST) emit_conv_runner(c, "f16", "uint16_t", "fv_conv2d_params");
   if (e.used & K_CONV_S8_FAST) emit_conv_runner(c, "s8", "int8_t", "fv_conv2d_s8_params");
-  if (e.used & (K_UK_ANY & ~K_UK_SHUFFLE)) {
+  if (e.used & (K_UK_ANY & ~K_UK_DIRECT)) {
     const char *I = e.uk_isa;
     fputs("/* The elementwise and data-movement layers (ukernels.h): one record per call,\n"
           " * [0, total) split over the pool in multiples of a grain (elements or rows). */\n"

@@ -914,6 +914,47 @@ void fv_model_plan_free(fv_model_plan *mp) {
   memset(mp, 0, sizeof *mp);
 }
 
+/* The tile plan for opts *to, less the chains that cost more than they save;
+ * *cost: its arena + state with the greedy orders (the judge of both). */
+static fv_status plan_tiles(const fv_graph *g, const fv_plan_config *c, const fv_tile_opts *to, const fv_mem_opts *mo,
+                            fv_tile_plan *tp, int64_t *cost, fv_error *err) {
+  *cost = -1;
+  fv_status st = fv_tile_plan_build(g, to, tp, err);
+  if (st) return st;
+  /* a chain keeps every whole tensor it reads or writes live over its whole
+   * span; where that costs more than its band buffers save, drop it */
+  fv_mem_opts quick = *mo;
+  quick.order = tp->steps, quick.num_order = tp->num_steps;
+  quick.tiles = tp;
+  quick.strategies = (1u << FV_STRATEGY_SEARCH) - 1;
+  fv_mem_plan trial;
+  if (!(st = fv_mem_plan_build(g, &quick, &trial, err))) {
+    *cost = trial.arena_size + trial.state_size;
+    fv_mem_plan_free(&trial);
+  }
+  for (int i = 0; !st && i < tp->num_chains && c->band_rows <= 0;) {
+    fv_tile_plan without;
+    if ((st = fv_tile_plan_copy(&without, tp, g->num_nodes, err))) break;
+    fv_tile_plan_drop_chain(&without, i);
+    quick.tiles = &without;
+    int64_t c2 = -1;
+    if (!(st = fv_mem_plan_build(g, &quick, &trial, err))) {
+      c2 = trial.arena_size + trial.state_size;
+      fv_mem_plan_free(&trial);
+    }
+    fv_tile_plan_free(&without);
+    quick.tiles = tp;
+    if (!st && c2 < *cost) {
+      fv_tile_plan_drop_chain(tp, i);
+      *cost = c2;
+    } else {
+      i++;
+    }
+  }
+  if (st) fv_tile_plan_free(tp);
+  return st;
+}
+
 fv_status fv_plan_model(const fv_graph *g, const fv_plan_config *c, fv_model_plan *mp, fv_error *err) {
   memset(mp, 0, sizeof *mp);
   if (c->act_bytes != 1 && c->act_bytes != 2 && c->act_bytes != 4 && !c->elem_size)
@@ -924,41 +965,29 @@ fv_status fv_plan_model(const fv_graph *g, const fv_plan_config *c, fv_model_pla
   else fv_plan_elem_sizes(g, c->act_bytes, mp->elem_size);
   fv_tile_opts to = {.elem_size = mp->elem_size, .board = c->board, .band_rows = c->band_rows,
                      .max_recompute = c->max_recompute, .no_chains = c->board == NULL, .can_band = c->can_band};
-  fv_status st = fv_tile_plan_build(g, &to, &mp->tiles, err);
-  fv_mem_opts mo = {.elem_size = mp->elem_size, .io_caller = c->io_caller, .order = mp->tiles.steps,
-                    .num_order = mp->tiles.num_steps, .search = c->search};
-  if (!st) st = fv_mem_plan_build(g, &mo, &mp->untiled, err);
-  /* a chain keeps every whole tensor it reads or writes live over its whole
-   * span; where that costs more than its band buffers save, drop it (judged
-   * with the greedy orders, which are fast) */
-  fv_mem_opts quick = mo;
-  quick.tiles = &mp->tiles;
-  quick.strategies = (1u << FV_STRATEGY_SEARCH) - 1;
-  fv_mem_plan trial;
+  fv_mem_opts mo = {.elem_size = mp->elem_size, .io_caller = c->io_caller, .search = c->search};
+  /* how many pooling / upsampling levels a chain may span: fusing across one
+   * doubles the halo above it, so spanning every level can leave a U-Net with
+   * two bands; each limit judged with the greedy orders, the first cheapest
+   * kept (forced bands: any span) */
+  static const int spans[] = {1, 2, 3, 4, 5, 0};
+  const int num_spans = c->band_rows > 0 || !c->board ? 1 : (int)(sizeof spans / sizeof spans[0]);
+  fv_status st = FV_OK;
   int64_t cost = -1;
-  if (!st && mp->tiles.num_chains > 0 && !(st = fv_mem_plan_build(g, &quick, &trial, err))) {
-    cost = trial.arena_size + trial.state_size;
-    fv_mem_plan_free(&trial);
-  }
-  for (int i = 0; !st && i < mp->tiles.num_chains && c->band_rows <= 0;) {
-    fv_tile_plan without;
-    if ((st = fv_tile_plan_copy(&without, &mp->tiles, g->num_nodes, err))) break;
-    fv_tile_plan_drop_chain(&without, i);
-    quick.tiles = &without;
-    int64_t c2 = -1;
-    if (!(st = fv_mem_plan_build(g, &quick, &trial, err))) {
-      c2 = trial.arena_size + trial.state_size;
-      fv_mem_plan_free(&trial);
-    }
-    fv_tile_plan_free(&without);
-    quick.tiles = &mp->tiles;
-    if (!st && c2 < cost) {
-      fv_tile_plan_drop_chain(&mp->tiles, i);
-      cost = c2;
+  for (int i = 0; !st && i < num_spans; i++) {
+    fv_tile_plan tp;
+    int64_t c2;
+    to.span = num_spans == 1 ? 0 : spans[i];
+    if ((st = plan_tiles(g, c, &to, &mo, &tp, &c2, err))) break;
+    if (i == 0 || c2 < cost) {
+      if (i > 0) fv_tile_plan_free(&mp->tiles);
+      mp->tiles = tp, cost = c2;
     } else {
-      i++;
+      fv_tile_plan_free(&tp);
     }
   }
+  mo.order = mp->tiles.steps, mo.num_order = mp->tiles.num_steps;
+  if (!st) st = fv_mem_plan_build(g, &mo, &mp->untiled, err);
   /* the schedule is the same: with no chains the tiled plan is the untiled one */
   if (!st && cost > mp->untiled.arena_size + mp->untiled.state_size && c->band_rows <= 0)
     while (mp->tiles.num_chains > 0) fv_tile_plan_drop_chain(&mp->tiles, 0);

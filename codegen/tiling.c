@@ -42,9 +42,10 @@ static int is_binary(const fv_node *n) {
 }
 
 /* Whether n computes its output rows from a bounded window of input rows,
- * at the same resolution or through a row permutation (SpaceToDepth and
- * DepthToSpace).  Strided layers, pooling and Resize are resolution changes:
- * fusing across them multiplies the halo by the scale factor. */
+ * at the same resolution, through a row permutation (SpaceToDepth and
+ * DepthToSpace), or across the U-Net's level changes: 2x2/2 pooling and
+ * nearest upsampling.  Other strided layers and downsampling Resize are left
+ * out: fusing across a resolution change multiplies the halo by its factor. */
 static int row_local(const fv_graph *g, const fv_node *n) {
   if (n->num_outputs < 1 || n->outputs[0] < 0) return 0;
   for (int k = 1; k < n->num_outputs; k++)
@@ -58,8 +59,12 @@ static int row_local(const fv_graph *g, const fv_node *n) {
     for (int k = 1; k < n->num_inputs; k++)
       if (n->inputs[k] >= 0 && !is_const(g, n->inputs[k])) return 0;
     return g->tensors[n->inputs[0]].rank == 4;
-  case FV_OP_MAXPOOL: case FV_OP_AVGPOOL:
-    return n->attrs.stride[0] == 1 && g->tensors[n->inputs[0]].rank == 4;
+  case FV_OP_MAXPOOL: case FV_OP_AVGPOOL: {
+    /* 2x2/2 unpadded: output row y reads input rows 2y and 2y + 1 (the halo doubles going down) */
+    const int *k = n->attrs.kernel, *s = n->attrs.stride, *p = n->attrs.pads;
+    const int down2 = k[0] == 2 && k[1] == 2 && s[0] == 2 && s[1] == 2 && !p[0] && !p[1] && !p[2] && !p[3];
+    return (s[0] == 1 || down2) && g->tensors[n->inputs[0]].rank == 4;
+  }
   case FV_OP_SPACE_TO_DEPTH: case FV_OP_DEPTH_TO_SPACE:
     return g->tensors[n->inputs[0]].rank == 4 && n->attrs.block >= 1;
   case FV_OP_RESIZE: case FV_OP_UPSAMPLE:
@@ -82,6 +87,25 @@ static int row_local(const fv_graph *g, const fv_node *n) {
     if (hx != hy && !(hx == 1 && n->op != FV_OP_CONCAT)) return 0;
   }
   return 1;
+}
+
+/* Halvings from height hi down to lo (hi >= lo >= 1): 720 -> 360 is one, 45 -> 22 one. */
+static int halvings(int hi, int lo) {
+  int k = 0;
+  while ((hi >> k) > lo) k++;
+  return k;
+}
+
+/* The heights of n's output and non-constant inputs: [*lo, *hi]. */
+static void height_range(const fv_graph *g, const fv_node *n, int *lo, int *hi) {
+  *lo = *hi = height_of(g, n->outputs[0]);
+  for (int k = 0; k < n->num_inputs; k++) {
+    if (n->inputs[k] < 0 || is_const(g, n->inputs[k])) continue;
+    const int h = height_of(g, n->inputs[k]);
+    if (h <= 1) continue;  /* a broadcast operand */
+    if (h < *lo) *lo = h;
+    if (h > *hi) *hi = h;
+  }
 }
 
 /* Input rows [*lo, *hi) that output rows [a, b) of n read from input k;
@@ -556,33 +580,40 @@ fv_status fv_tile_plan_build(const fv_graph *g, const fv_tile_opts *o, fv_tile_p
   uses u = {0};
   int *label = malloc(((size_t)N + 1) * sizeof *label), *stack = malloc(((size_t)N + 1) * sizeof *stack);
   int *unit = malloc(((size_t)N + 1) * sizeof *unit);
+  int *hmin = malloc(((size_t)N + 1) * sizeof *hmin), *hmax = malloc(((size_t)N + 1) * sizeof *hmax);
   char *in = calloc((size_t)N + 1, 1), *seen = calloc((size_t)N + 1, 1);
   tp->steps = malloc(((size_t)N + 1) * sizeof *tp->steps);
   tp->node_step = malloc(((size_t)N + 1) * sizeof *tp->node_step);
   tp->node_chain = malloc(((size_t)N + 1) * sizeof *tp->node_chain);
   fv_status st = FV_OK;
   chain_work w = {0};
-  if (!label || !stack || !unit || !in || !seen || !tp->steps || !tp->node_step || !tp->node_chain ||
+  if (!label || !stack || !unit || !hmin || !hmax || !in || !seen || !tp->steps || !tp->node_step || !tp->node_chain ||
       uses_build(g, &u)) {
     st = fv_fail(err, FV_ERR_NOMEM, "%s: tile plan: out of memory", g->path);
     goto done;
   }
   for (int v = 0; v < N; v++) label[v] = -1, tp->node_step[v] = -1, tp->node_chain[v] = -1;
   /* grow chains in array order: a row-local node joins the chain of each
-   * row-local producer as long as the union stays convex */
+   * row-local producer as long as the union stays convex (and within o->span:
+   * hmin, hmax per chain label) */
   for (int v = 0; v < N && !o->no_chains; v++) {
     const fv_node *n = &g->nodes[v];
     if (n->dead || !row_local(g, n) || (o->can_band && !o->can_band(g, (int)(n - g->nodes), o->board))) continue;
+    height_range(g, n, &hmin[v], &hmax[v]);
+    if (o->span > 0 && halvings(hmax[v], hmin[v]) > o->span - 1) continue;
     label[v] = v;
     for (int k = 0; k < n->num_inputs; k++) {
       int x = storage(g, n->inputs[k]);
       int p = producer_of(&u, x);
       if (p < 0 || label[p] < 0 || label[p] == v) continue;
       int other = label[p];
+      const int lo = hmin[other] < hmin[v] ? hmin[other] : hmin[v], hi = hmax[other] > hmax[v] ? hmax[other] : hmax[v];
+      if (o->span > 0 && halvings(hi, lo) > o->span - 1) continue;
       for (int q = 0; q < N; q++) in[q] = label[q] == v || label[q] == other;
       if (!convex(g, &u, in, stack, seen)) continue;
       for (int q = 0; q < N; q++)
         if (label[q] == other) label[q] = v;
+      hmin[v] = lo, hmax[v] = hi;
     }
   }
   /* units: chain labels first, then every other node on its own */
@@ -658,7 +689,7 @@ fv_status fv_tile_plan_build(const fv_graph *g, const fv_tile_opts *o, fv_tile_p
 done:
   free(w.ns), free(w.r0), free(w.r1);
   uses_free(&u);
-  free(label), free(stack), free(unit), free(in), free(seen);
+  free(label), free(stack), free(unit), free(hmin), free(hmax), free(in), free(seen);
   if (st) fv_tile_plan_free(tp);
   return st;
 }

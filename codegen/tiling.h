@@ -77,6 +77,9 @@ typedef struct fv_tile_opts {
   double max_recompute;       /* > 0: recompute cap instead of FV_TILE_MAX_RECOMPUTE */
   int band_rows;              /* > 0: every chain uses bands of this many rows (what-if) */
   int no_chains;              /* 1: plan no chains (the schedule only) */
+  /* > 0: a chain spans at most span - 1 halvings of height (1: one resolution,
+   * 2: one pooling or upsampling level, ...); 0: any */
+  int span;
   /* NULL, or whether the code generator can run a node in a band; nodes it
    * cannot end chains as resolution changes do */
   int (*can_band)(const fv_graph *g, int node, const fv_board *board);

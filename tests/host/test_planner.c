@@ -986,37 +986,47 @@ static void test_chain_rows(void **state) {
   fv_graph_free(&g);
 }
 
+/* A small U: SpaceToDepth, two convs (the second the skip), a max pooling of
+ * kernel k (stride 2, padding pad), a conv, nearest upsampling by 2, Concat
+ * with the skip, a conv, DepthToSpace, a residual Add. */
+static void chain_shapes_graph(fv_graph *g, int k, int pad) {
+  syn_begin(g);
+  int x = syn_tensor(g, "x", 3, 32, 16);
+  int s2d = syn1(g, FV_OP_SPACE_TO_DEPTH, "s2d", x);
+  g->nodes[g->num_nodes - 1].attrs.block = 2;
+  int a = syn_conv(g, "ca", s2d, 12, 12, 3);
+  int skip = syn_conv(g, "cb", a, 12, 8, 3);
+  int pool = syn1(g, FV_OP_MAXPOOL, "pool", skip);
+  fv_node *pn = &g->nodes[g->num_nodes - 1];
+  pn->attrs.kernel[0] = pn->attrs.kernel[1] = k;
+  pn->attrs.stride[0] = pn->attrs.stride[1] = 2;
+  for (int i = 0; i < 4; i++) pn->attrs.pads[i] = pad;
+  int low = syn_conv(g, "cl", pool, 8, 8, 3);
+  int64_t sd[1] = {4};
+  int scales = syn_const(g, "scales", 1, sd, 2.0f);
+  ((float *)g->tensors[scales].data)[0] = ((float *)g->tensors[scales].data)[1] = 1.0f;
+  int rin[3] = {low, -1, scales};
+  int upt = syn_node(g, FV_OP_RESIZE, "up", 3, rin);
+  fv_node *rn = &g->nodes[g->num_nodes - 1];
+  rn->attrs.resize_mode = FV_RESIZE_NEAREST, rn->attrs.coord = FV_COORD_ASYMMETRIC, rn->attrs.nearest = FV_NEAREST_FLOOR;
+  int cin[2] = {upt, skip};
+  int cat = syn_node(g, FV_OP_CONCAT, "cat", 2, cin);
+  g->nodes[g->num_nodes - 1].attrs.axis = 1;
+  int d = syn_conv(g, "cd", cat, 16, 12, 3);
+  int d2s = syn1(g, FV_OP_DEPTH_TO_SPACE, "d2s", d);
+  g->nodes[g->num_nodes - 1].attrs.block = 2;
+  int y = syn2(g, FV_OP_ADD, "res", d2s, x);
+  syn_io(g, &x, 1, &y, 1);
+  syn_prepare(g);
+  (void)cat, (void)d2s;
+}
+
 /* SpaceToDepth, DepthToSpace and nearest upsampling inside chains; a skip
- * consumed after a pooling stays whole. */
+ * consumed after a pooling that ends chains (3x3/2) stays whole. */
 static void test_chain_shapes(void **state) {
   (void)state;
   fv_graph g;
-  syn_begin(&g);
-  int x = syn_tensor(&g, "x", 3, 32, 16);
-  int s2d = syn1(&g, FV_OP_SPACE_TO_DEPTH, "s2d", x);
-  g.nodes[g.num_nodes - 1].attrs.block = 2;
-  int a = syn_conv(&g, "ca", s2d, 12, 12, 3);
-  int skip = syn_conv(&g, "cb", a, 12, 8, 3);
-  int pool = syn1(&g, FV_OP_MAXPOOL, "pool", skip);
-  fv_node *pn = &g.nodes[g.num_nodes - 1];
-  pn->attrs.kernel[0] = pn->attrs.kernel[1] = pn->attrs.stride[0] = pn->attrs.stride[1] = 2;
-  int low = syn_conv(&g, "cl", pool, 8, 8, 3);
-  int64_t sd[1] = {4};
-  int scales = syn_const(&g, "scales", 1, sd, 2.0f);
-  ((float *)g.tensors[scales].data)[0] = ((float *)g.tensors[scales].data)[1] = 1.0f;
-  int rin[3] = {low, -1, scales};
-  int upt = syn_node(&g, FV_OP_RESIZE, "up", 3, rin);
-  fv_node *rn = &g.nodes[g.num_nodes - 1];
-  rn->attrs.resize_mode = FV_RESIZE_NEAREST, rn->attrs.coord = FV_COORD_ASYMMETRIC, rn->attrs.nearest = FV_NEAREST_FLOOR;
-  int cin[2] = {upt, skip};
-  int cat = syn_node(&g, FV_OP_CONCAT, "cat", 2, cin);
-  g.nodes[g.num_nodes - 1].attrs.axis = 1;
-  int d = syn_conv(&g, "cd", cat, 16, 12, 3);
-  int d2s = syn1(&g, FV_OP_DEPTH_TO_SPACE, "d2s", d);
-  g.nodes[g.num_nodes - 1].attrs.block = 2;
-  int y = syn2(&g, FV_OP_ADD, "res", d2s, x);
-  syn_io(&g, &x, 1, &y, 1);
-  syn_prepare(&g);
+  chain_shapes_graph(&g, 3, 1);
   int *elem = uniform(&g, 2);
   fv_board bd;
   board("a55", &bd);
@@ -1037,7 +1047,41 @@ static void test_chain_shapes(void **state) {
     fv_model_plan_free(&mp);
   }
   free(elem);
-  (void)a, (void)cat, (void)d2s;
+  fv_graph_free(&g);
+}
+
+/* A 2x2/2 pooling runs in bands: with any span (forced bands) the whole U is
+ * one chain and the skip a band buffer; fv_tile_opts.span 1 ends the chains at
+ * the pooling and the upsampling, span 2 lets one chain take both. */
+static void test_chain_spans_levels(void **state) {
+  (void)state;
+  fv_graph g;
+  chain_shapes_graph(&g, 2, 0);
+  int *elem = uniform(&g, 2);
+  fv_board bd;
+  board("a55", &bd);
+  const int sk = fv_graph_find_tensor(&g, "cb.out"), pool = g.tensors[fv_graph_find_tensor(&g, "pool.out")].producer;
+  const int up = g.tensors[fv_graph_find_tensor(&g, "up.out")].producer;
+  fv_model_plan mp;
+  for (int rows = 1; rows <= 12; rows += 5) {
+    plan_and_check(&g, elem, &bd, rows & 1, rows, &mp);
+    assert_int_equal(mp.tiles.num_chains, 1);
+    assert_int_equal(mp.tiles.node_chain[pool], 0);
+    assert_int_equal(mp.tiles.node_chain[up], 0);
+    assert_int_equal(mp.tiled.tensor_buf[sk], -1);
+    assert_true(mp.tiled.tensor_band[sk] >= 0);
+    fv_model_plan_free(&mp);
+  }
+  for (int span = 1; span <= 2; span++) {
+    fv_tile_opts to = {.elem_size = elem, .board = &bd, .band_rows = 4, .span = span};
+    fv_tile_plan tp;
+    fv_error err = {0};
+    assert_int_equal(fv_tile_plan_build(&g, &to, &tp, &err), FV_OK);
+    assert_int_equal(tp.node_chain[pool] >= 0, span == 2);
+    assert_int_equal(tp.node_chain[up] >= 0, span == 2);
+    fv_tile_plan_free(&tp);
+  }
+  free(elem);
   fv_graph_free(&g);
 }
 
@@ -1171,7 +1215,7 @@ int main(void) {
       cmocka_unit_test(test_inplace),
       cmocka_unit_test(test_state),
       cmocka_unit_test(test_chain_rows),
-      cmocka_unit_test(test_chain_shapes),
+      cmocka_unit_test(test_chain_shapes), cmocka_unit_test(test_chain_spans_levels),
       cmocka_unit_test(test_zoo_128),
       cmocka_unit_test(test_zoo_720p),
       cmocka_unit_test(test_deepfocus_1024),
