@@ -38,7 +38,11 @@ ZOO = {
     "deepfocus": ("deepfocus", dict(width=32, depth=8, gated=True, radii=(1, 2, 3, 5, 8))),
 }
 
-ALBEDO_EPS = 0.01   # demodulation: irradiance = color / (albedo + eps)
+ALBEDO_EPS = 0.01   # demodulation: irradiance = color / (min(albedo, 1) + eps)
+# Cycles' Denoising Albedo of an emitter or the sky is its emission (up to 210
+# in data/eval), not a reflectance: demodulating by it would remodulate every
+# error in the irradiance by that factor (docs/zoo.md)
+ALBEDO_MAX = 1.0
 SLOPE = 0.1         # LeakyReLU slope (Chaitanya 2017)
 
 
@@ -78,9 +82,9 @@ class RecurrentBlock(nn.Module):
 
 def denoise_features(color, albedo, normal, depth, roughness):
     """In-graph input transform shared by the denoisers.  Returns the network
-    input (11 channels), the modulation term albedo + eps and the linear
-    demodulated irradiance."""
-    mod = albedo + ALBEDO_EPS
+    input (11 channels; the albedo itself, unclamped), the modulation term
+    min(albedo, 1) + eps and the linear demodulated irradiance."""
+    mod = torch.clamp(albedo, max=ALBEDO_MAX) + ALBEDO_EPS
     irr_lin = torch.relu(color) / mod                     # demodulate
     irr = torch.log(irr_lin + 1.0)                        # log1p (HDR)
     dn = recip(depth + 1.0)                               # depth -> (0, 1]
