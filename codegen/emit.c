@@ -465,6 +465,23 @@ static int uk_plane_step(const int64_t d[4], const int64_t y[4]) {
   return st;
 }
 
+/* The constant parameter records of a pooling and a Resize layer, as `p`. */
+static void emit_pool_params(FILE *c, const char *indent, const fv_node *n, const int64_t xd[4], const int64_t yd[4]) {
+  fprintf(c, "%sstatic const fv_pool2d_params p = {%s, %d, %d, %d, %d, %d, %d, %d, %d, %d, %d, %d, %d};\n", indent,
+          n->op == FV_OP_MAXPOOL ? "FV_POOL_MAX" : "FV_POOL_AVG", (int)xd[1], (int)xd[2], (int)xd[3], (int)yd[2], (int)yd[3],
+          n->attrs.kernel[0], n->attrs.kernel[1], n->attrs.stride[0], n->attrs.stride[1], n->attrs.pads[0], n->attrs.pads[1],
+          n->attrs.count_include_pad);
+}
+
+static void emit_resize_params(FILE *c, const char *indent, const fv_node *n, const int64_t xd[4], const int64_t yd[4]) {
+  fprintf(c, "%sstatic const fv_resize_params p = {%d, %d, %d, %d, %d, %d, %d, %d, ", indent, (int)n->attrs.resize_mode,
+          (int)n->attrs.coord, (int)n->attrs.nearest, (int)xd[1], (int)xd[2], (int)xd[3], (int)yd[2], (int)yd[3]);
+  print_float(c, n->attrs.scale_h);
+  fputs(", ", c);
+  print_float(c, n->attrs.scale_w);
+  fputs("};\n", c);
+}
+
 /* Whether int8 pooling node n runs the 2x2/2 max pooling ukernel. */
 static int s8_pool_fast(const fv_graph *g, const fv_node *n) {
   int64_t xd[4], yd[4];
@@ -616,10 +633,7 @@ static fv_status emit_node(emitter *e, int ni, fv_error *err) {
     break;
   case FV_OP_MAXPOOL:
   case FV_OP_AVGPOOL:
-    fprintf(c, "    static const fv_pool2d_params p = {%s, %d, %d, %d, %d, %d, %d, %d, %d, %d, %d, %d, %d};\n",
-            n->op == FV_OP_MAXPOOL ? "FV_POOL_MAX" : "FV_POOL_AVG", (int)xd[1], (int)xd[2], (int)xd[3], (int)yd[2],
-            (int)yd[3], n->attrs.kernel[0], n->attrs.kernel[1], n->attrs.stride[0], n->attrs.stride[1], n->attrs.pads[0],
-            n->attrs.pads[1], n->attrs.count_include_pad);
+    emit_pool_params(c, "    ", n, xd, yd);
     if (s8 && s8_pool_fast(g, n)) {
       fprintf(c, "    const uk_call u = {.kind = UK_POOL, .x = %s, .y = %s, .in_h = %d, .in_w = %d, .out_h = %d, .out_w = %d};\n"
                  "    run_uk(ctx, &u, %d, 1);\n", x, y, (int)xd[2], (int)xd[3], (int)yd[2], (int)yd[3], (int)(yd[1] * yd[2]));
@@ -645,12 +659,7 @@ static fv_status emit_node(emitter *e, int ni, fv_error *err) {
       e->used |= K_UK_RESIZE;
       break;
     }
-    fprintf(c, "    static const fv_resize_params p = {%d, %d, %d, %d, %d, %d, %d, %d, ", (int)n->attrs.resize_mode,
-            (int)n->attrs.coord, (int)n->attrs.nearest, (int)xd[1], (int)xd[2], (int)xd[3], (int)yd[2], (int)yd[3]);
-    print_float(c, n->attrs.scale_h);
-    fputs(", ", c);
-    print_float(c, n->attrs.scale_w);
-    fputs("};\n", c);
+    emit_resize_params(c, "    ", n, xd, yd);
     if (n->attrs.resize_mode == FV_RESIZE_NEAREST) fprintf(c, "    fv_resize_nearest_ref(&p, %lld, %s, %s);\n", (long long)pad_or_elem, x, y);
     else fprintf(c, "    fv_resize_%s_ref(&p, %s, %s);\n", n->precision == FV_STORE_F16 ? "f16" : "f32", x, y);
     e->used |= K_RESIZE;
@@ -1123,10 +1132,7 @@ static fv_status emit_band_node(emitter *e, int ni, const fv_tile_chain *ch, fv_
       e->used |= K_UK_POOL_ROWS;
       break;
     }
-    fprintf(c, "      static const fv_pool2d_params p = {%s, %d, %d, %d, %d, %d, %d, %d, %d, %d, %d, %d, %d};\n",
-            n->op == FV_OP_MAXPOOL ? "FV_POOL_MAX" : "FV_POOL_AVG", (int)xd[1], (int)xd[2], (int)xd[3], (int)yd[2],
-            (int)yd[3], n->attrs.kernel[0], n->attrs.kernel[1], n->attrs.stride[0], n->attrs.stride[1], n->attrs.pads[0],
-            n->attrs.pads[1], n->attrs.count_include_pad);
+    emit_pool_params(c, "      ", n, xd, yd);
     fprintf(c, "      fv_pool2d_%s_rows_ref(&p, %s, (fv_rows_view){%s, %lld}, %s, (fv_rows_view){%s, %lld}, r[%d], r[%d]);\n",
             n->precision == FV_STORE_F16 ? "f16" : "f32", x.ptr, x.row0, x.rows, y.ptr, y.row0, y.rows, 2 * k, 2 * k + 1);
     e->used |= K_POOL_F32;
@@ -1145,12 +1151,7 @@ static fv_status emit_band_node(emitter *e, int ni, const fv_tile_chain *ch, fv_
       e->used |= K_UK_RESIZE_ROWS;
       break;
     }
-    fprintf(c, "      static const fv_resize_params p = {%d, %d, %d, %d, %d, %d, %d, %d, ", (int)n->attrs.resize_mode,
-            (int)n->attrs.coord, (int)n->attrs.nearest, (int)xd[1], (int)xd[2], (int)xd[3], (int)yd[2], (int)yd[3]);
-    print_float(c, n->attrs.scale_h);
-    fputs(", ", c);
-    print_float(c, n->attrs.scale_w);
-    fputs("};\n", c);
+    emit_resize_params(c, "      ", n, xd, yd);
     fprintf(c, "      fv_resize_nearest_rows_ref(&p, %d, %s, (fv_rows_view){%s, %lld}, %s, (fv_rows_view){%s, %lld}, r[%d], r[%d]);\n",
             elem_bytes(n->precision), x.ptr, x.row0, x.rows, y.ptr, y.row0, y.rows, 2 * k, 2 * k + 1);
     e->used |= K_RESIZE;
