@@ -173,10 +173,12 @@ static void remove_stale_tmp_dirs(const char *target) {
   const size_t plen = strlen(prefix);
   struct dirent *de;
   while ((de = readdir(dp))) {
-    char *end;
+    char *end, *end2;
     if (strncmp(de->d_name, prefix, plen)) continue;
-    long pid = strtol(de->d_name + plen, &end, 10);
+    const long pid = strtol(de->d_name + plen, &end, 10);
     if (end == de->d_name + plen || *end != '.' || pid <= 0 || pid == (long)getpid()) continue;
+    strtoul(end + 1, &end2, 10);  /* exactly <pid>.<n>: not another target's ".<name>.tmp.5.tmp.<pid>.<n>" */
+    if (end2 == end + 1 || *end2) continue;
     if (kill((pid_t)pid, 0) == 0 || errno != ESRCH) continue;
     char path[4096 + 256 + 2];
     struct stat sb;

@@ -173,10 +173,12 @@ def a_killed_compile_leaves_nothing_the_next_one_keeps():
         assert left, "compile finished before its temporary directory was seen"
         assert not os.path.exists(out)
         live = os.path.join(tmp, f".gen.tmp.{os.getpid()}.7")  # this process is alive
+        other = os.path.join(tmp, f".gen.tmp.{p.pid}.tmp.{os.getpid()}.3")  # target "gen.tmp.<dead pid>"'s, alive
         os.mkdir(live)
+        os.mkdir(other)
         r = fovea("compile", model, "--precision", "fp32", "--size", "64x32", "-o", out)
         assert r.returncode == 0, r.stderr
-        assert sorted(os.listdir(tmp)) == sorted(["gen", os.path.basename(live)]), os.listdir(tmp)
+        assert sorted(os.listdir(tmp)) == sorted(["gen", os.path.basename(live), os.path.basename(other)]), os.listdir(tmp)
 
 
 @test
