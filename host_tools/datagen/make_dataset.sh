@@ -1,20 +1,22 @@
 #!/bin/sh
 # Regenerates the zoo's training and held-out data under data/ (git-ignored).
 #
-#   data/train/seq_<seed>/frame_000..007.exr   denoising, seeds 0..TRAIN-1, 256 spp references
+#   data/train/seq_<seed>/frame_000..007.exr   denoising, seeds 0..TRAIN-1, 512 spp references
 #   data/eval/seq_<seed>/...                   held out, seeds 10000.., 1024 spp references
-#   data/focus_train/view_<seed>_f<k>.exr      DeepFocus, seeds 0..FOCUS-1, 3 focus distances, 256 spp
+#   data/focus_train/view_<seed>_f<k>.exr      DeepFocus, seeds 0..FOCUS-1, 3 focus distances, TRAIN_SPP (512)
 #   data/focus_eval/view_<seed>_f<k>.exr       held out, seeds 10000.., 1024 spp
 #   data/stack_train/stack_<seed>_f<kk>.exr    multifocal focal stacks, seeds 0..STACKS-1,
-#                                              STACK_K (22) distances over 0.1-2.2 D, 256 spp
+#                                              STACK_K (22) distances over 0.1-2.2 D, TRAIN_SPP
 #   data/stack_eval/stack_<seed>_f<kk>.exr     held out, seeds 10000.., 1024 spp
 #   data/lf_train/lf_<seed>_center.exr, lf_<seed>_v<ii>_<jj>.exr
-#                                              light fields, LF_N x LF_N (9 x 9) views, 256 spp
+#                                              light fields, LF_N x LF_N (9 x 9) views, TRAIN_SPP
 #   data/lf_eval/...                           held out, seeds 10000.., 1024 spp
 #
 # Usage: host_tools/datagen/make_dataset.sh [TRAIN [EVAL [FOCUS [FOCUS_EVAL
 #                                           [STACKS [STACK_EVAL [LFS [LF_EVAL]]]]]]]]
-#   defaults 40 6 30 6 12 3 6 2.  SIZE (default 128), DISPLAY_SIZE (focal
+#   defaults 40 6 30 6 12 3 6 2.  SIZE (default 128), EVAL_SIZE (held-out
+#   denoising sequences, "W H", default SIZE), TRAIN_SPP (default 512) and
+#   EVAL_SPP (default 1024) for the references, DISPLAY_SIZE (focal
 #   stacks and light fields, default 256: at 128 px the eye's blur is under
 #   1.5 px even at 2 D), STACK_K, LF_N, JOBS (parallel Blender processes,
 #   default 1), THREADS (per process, default 2) and DATA (default data) come
@@ -31,7 +33,8 @@ set -eu
 cd "$(dirname "$0")/../.."
 TRAIN=${1:-40}; EVAL=${2:-6}; FOCUS=${3:-30}; FOCUS_EVAL=${4:-6}
 STACKS=${5:-12}; STACK_EVAL=${6:-3}; LFS=${7:-6}; LF_EVAL=${8:-2}
-SIZE=${SIZE:-128}; JOBS=${JOBS:-1}; THREADS=${THREADS:-2}; DATA=${DATA:-data}
+SIZE=${SIZE:-128}; EVAL_SIZE=${EVAL_SIZE:-$SIZE}; JOBS=${JOBS:-1}; THREADS=${THREADS:-2}; DATA=${DATA:-data}
+TRAIN_SPP=${TRAIN_SPP:-512}; EVAL_SPP=${EVAL_SPP:-1024}
 DISPLAY_SIZE=${DISPLAY_SIZE:-256}; STACK_K=${STACK_K:-22}; LF_N=${LF_N:-9}
 command -v blender >/dev/null || { echo "make_dataset: blender missing; run scripts/deps.sh dataset" >&2; exit 1; }
 mkdir -p "$DATA/logs"
@@ -53,6 +56,7 @@ item() {
   s5=$(printf %05d "$seed")
   size=$SIZE
   case $mode in focalstack|lightfield) size=$DISPLAY_SIZE ;; esac
+  case $mode:$seed in denoise:1????) size=$EVAL_SIZE ;; esac  # held out: any size
   marker=$(done_file "$mode" "$seed" "$out")
   [ -f "$marker" ] && return 0
   log=$DATA/logs/${mode}_$(basename "$out")_$s5.log
@@ -83,14 +87,14 @@ progress() {  # todo
 }
 
 list() {  # emits "mode seed out spp" lines
-  i=0; while [ $i -lt "$TRAIN" ]; do echo "denoise $i $DATA/train 256"; i=$((i + 1)); done
-  i=0; while [ $i -lt "$EVAL" ]; do echo "denoise $((10000 + i)) $DATA/eval 1024"; i=$((i + 1)); done
-  i=0; while [ $i -lt "$FOCUS" ]; do echo "focus $i $DATA/focus_train 256"; i=$((i + 1)); done
-  i=0; while [ $i -lt "$FOCUS_EVAL" ]; do echo "focus $((10000 + i)) $DATA/focus_eval 1024"; i=$((i + 1)); done
-  i=0; while [ $i -lt "$STACKS" ]; do echo "focalstack $i $DATA/stack_train 256"; i=$((i + 1)); done
-  i=0; while [ $i -lt "$STACK_EVAL" ]; do echo "focalstack $((10000 + i)) $DATA/stack_eval 1024"; i=$((i + 1)); done
-  i=0; while [ $i -lt "$LFS" ]; do echo "lightfield $i $DATA/lf_train 256"; i=$((i + 1)); done
-  i=0; while [ $i -lt "$LF_EVAL" ]; do echo "lightfield $((10000 + i)) $DATA/lf_eval 1024"; i=$((i + 1)); done
+  i=0; while [ $i -lt "$TRAIN" ]; do echo "denoise $i $DATA/train $TRAIN_SPP"; i=$((i + 1)); done
+  i=0; while [ $i -lt "$EVAL" ]; do echo "denoise $((10000 + i)) $DATA/eval $EVAL_SPP"; i=$((i + 1)); done
+  i=0; while [ $i -lt "$FOCUS" ]; do echo "focus $i $DATA/focus_train $TRAIN_SPP"; i=$((i + 1)); done
+  i=0; while [ $i -lt "$FOCUS_EVAL" ]; do echo "focus $((10000 + i)) $DATA/focus_eval $EVAL_SPP"; i=$((i + 1)); done
+  i=0; while [ $i -lt "$STACKS" ]; do echo "focalstack $i $DATA/stack_train $TRAIN_SPP"; i=$((i + 1)); done
+  i=0; while [ $i -lt "$STACK_EVAL" ]; do echo "focalstack $((10000 + i)) $DATA/stack_eval $EVAL_SPP"; i=$((i + 1)); done
+  i=0; while [ $i -lt "$LFS" ]; do echo "lightfield $i $DATA/lf_train $TRAIN_SPP"; i=$((i + 1)); done
+  i=0; while [ $i -lt "$LF_EVAL" ]; do echo "lightfield $((10000 + i)) $DATA/lf_eval $EVAL_SPP"; i=$((i + 1)); done
 }
 
 rm -f "$DATA/logs/.failed" "$DATA/logs/.rendered"
