@@ -20,7 +20,7 @@ ci=${CI:-}
 jobs=${FV_TEST_JOBS:-$(nproc)}
 plan=()               # the report, in order: "suite NAME" or "do COMMAND"
 declare -A suite_cmd  # NAME -> the command, quoted
-slow_first=("py/test_codegen.py[1/2]" "py/test_codegen.py[2/2]" py/test_robustness.py board/emulated py/test_soak.py fuzz/short)
+slow_first=(py/test_codegen.py py/test_robustness.py board/emulated py/test_soak.py fuzz/short)  # shards included
 declare -A shards=([py/test_codegen.py]=2)  # a suite longer than the rest together, split (fvtest FVTEST_SHARD)
 
 run_suite() {  # name, command...: queued now, run below (FV_TEST_SUITES=REGEX: only those)
@@ -106,10 +106,12 @@ done
 # every committed regression input, a brief deterministic run per target
 [ -z "$san" ] && run_suite fuzz/short scripts/fuzz.sh --short
 
-for name in "${slow_first[@]}"; do [ -n "${suite_cmd[$name]:-}" ] && start_suite "$name"; done
-for item in "${plan[@]}"; do
-  name=${item#suite }
-  [ "$item" != "$name" ] && ! [[ " ${slow_first[*]} " == *" $name "* ]] && start_suite "$name"
+queued_suites() { local item; for item in "${plan[@]}"; do [[ $item == suite\ * ]] && echo "${item#suite }"; done; }
+for slow in "${slow_first[@]}"; do  # NAME or its shards NAME[k/n]
+  for name in $(queued_suites); do [ "${name%%\[*}" = "$slow" ] && start_suite "$name"; done
+done
+for name in $(queued_suites); do
+  [[ " ${slow_first[*]} " == *" ${name%%\[*} "* ]] || start_suite "$name"
 done
 wait
 for item in "${plan[@]}"; do
