@@ -55,6 +55,8 @@ def onnx_seeds():
         "rdae_tiny": Z.DenoiseUNet(base=2, levels=2, recurrent=True, residual=True),
         "unet_tiny": Z.DenoiseUNet(base=2, levels=1, recurrent=False, residual=False),
         "deepfocus_tiny": Z.DeepFocus(width=2, depth=3),
+        # the zoo's form: gate, fixed disk blurs and the focal_px input
+        "deepfocus_gated_tiny": Z.DeepFocus(width=2, depth=3, gated=True, radii=(1, 2)),
     }
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -114,6 +116,7 @@ def onnx_seeds():
          ("Min", "b4", "u3")])]
     cat = helper.make_node("Concat", ["b5", "u8", "u7"], ["z"], axis=1)
     seeds["elementwise"] = model(un + bins + [cat], [X], [vi("z", None)], [c])
+    seeds["softmax"] = model([helper.make_node("Softmax", ["x"], ["z"], axis=1)], [X], [vi("z", None)])
     shp = numpy_helper.from_array(np.array([1, -1], np.int64), "shp")
     seeds["shape_chain"] = model([
         helper.make_node("Shape", ["x"], ["sh"]),
