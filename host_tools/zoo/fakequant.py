@@ -56,7 +56,10 @@ CORE_OPS = {"Conv", "BatchNormalization", "MaxPool", "AveragePool", "Resize", "U
 FUSABLE = {"Relu", "LeakyRelu", "Clip"}
 UNARY = {"Relu", "LeakyRelu", "Elu", "Tanh", "Sigmoid", "Clip", "Log", "Exp", "Abs", "Sqrt", "Neg", "Floor"}
 BINARY = {"Add", "Sub", "Mul", "Div", "Max", "Min"}
-PASS = {"MaxPool", "SpaceToDepth", "DepthToSpace", "Identity", "Slice"}
+PASS = {"MaxPool", "SpaceToDepth", "DepthToSpace", "Identity"}
+# what the zoo's models use; anything else (Pow, AveragePool, Softmax, BatchNormalization, Slice,
+# Pad, layout no-ops) is refused rather than run with numerics Fovea does not have
+SUPPORTED = UNARY | BINARY | PASS | {"Conv", "Concat", "Resize", "Upsample"}
 
 # --- the C library's float functions (the reference interpreter's) --------------------
 
@@ -200,7 +203,8 @@ class Graph:
                 node.inputs = n.input[:1]
                 node.attrs["scales"] = self.consts[n.input[2]].tolist() if len(n.input) > 2 and n.input[2] else None
                 node.attrs["sizes"] = self.consts[n.input[3]].tolist() if len(n.input) > 3 and n.input[3] else None
-            node.inputs = [i for i in node.inputs]
+            if n.op_type not in SUPPORTED:
+                raise NotImplementedError(f"{onnx_path}: node \"{n.name}\" ({n.op_type}): not emulated by fakequant.py")
             self.nodes.append(node)
         self._fuse()
         self._stages()
@@ -264,7 +268,7 @@ class Graph:
             self.storage[a] = self.storage[b]
 
     def _has_s8_rule(self, n):
-        if n.op in ("Max", "Min", "Softmax", "BatchNormalization", "Pow"):
+        if n.op in ("Max", "Min"):
             return False
         if n.op == "Div":
             return self.is_const(n.inputs[1])
@@ -307,8 +311,6 @@ class Graph:
                                for t in n.inputs]
             elif n.op in UNARY:
                 n.low["lut"] = self._lut(n)
-            elif n.op == "AveragePool":
-                raise NotImplementedError("AveragePool in int8 (no zoo model has one)")
 
     def _lower_binary(self, n):
         so, zo = self.q[n.outputs[0]]
@@ -742,24 +744,28 @@ def finetune(args):
     fq = FakeQuant(model, onnx_path, args.qparams)
     torch.manual_seed(args.seed)
     opt = torch.optim.Adam(model.parameters(), lr=args.lr, betas=(0.9, 0.99))
-    step = 0
+    step, rng_state = 0, None
     if args.ckpt and os.path.exists(args.ckpt):
         blob = torch.load(args.ckpt, map_location="cpu")
         model.load_state_dict(blob["state_dict"])
         opt.load_state_dict(blob["opt"])
         step = blob["step"]
+        rng_state = blob["rng"]
         print(f"resumed from {args.ckpt} at step {step}", flush=True)
     focus = isinstance(model, Z.DeepFocus)
     if focus:
         root = args.data or os.path.join(Z.ROOT, "tests", "data", "focus")
         views = [D.load_focus_view(f) for f in D.list_focus_views(root)]
-        sampler = T.FocusSampler(views, crop=args.crop, seed=args.seed + step)
+        sampler = T.FocusSampler(views, crop=args.crop, seed=args.seed)
     else:
         root = args.data or os.path.join(Z.ROOT, "tests", "data", "denoise")
         seqs = [D.load_sequence(s) for s in D.list_sequences(root)]
-        sampler = T.SequenceSampler(seqs, frames=args.frames, crop=args.crop, seed=args.seed + step)
+        sampler = T.SequenceSampler(seqs, frames=args.frames, crop=args.crop, seed=args.seed)
     if not (views if focus else seqs):
         raise SystemExit(f"fakequant finetune: {root}: no training data")
+    if rng_state:    # the crops an uninterrupted run would have drawn next
+        sampler.rng.setstate(rng_state["sampler"])
+        torch.set_rng_state(rng_state["torch"])
     while step < args.steps:
         b = sampler.batch(args.batch)
         opt.zero_grad()
@@ -782,7 +788,8 @@ def finetune(args):
         print(f"step {step}/{args.steps} loss {loss.item():.5f}", flush=True)
         if args.ckpt and (step % args.ckpt_every == 0 or step == args.steps):
             tmp = args.ckpt + ".tmp"
-            torch.save({"state_dict": model.state_dict(), "opt": opt.state_dict(), "step": step}, tmp)
+            rng = {"sampler": sampler.rng.getstate(), "torch": torch.get_rng_state()}
+            torch.save({"state_dict": model.state_dict(), "opt": opt.state_dict(), "step": step, "rng": rng}, tmp)
             os.replace(tmp, args.ckpt)
     Z.save_zoo(args.name, model, args.out, extra={"qat": {"steps": step, "qparams": os.path.basename(args.qparams)}})
     print(f"wrote {args.out}", flush=True)

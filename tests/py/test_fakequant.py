@@ -112,6 +112,20 @@ def compare(name, method):
 
 
 @test
+def requantization_follows_the_worked_examples():
+    """docs/numerics.md: M = 0.0123 is (1690499128, 37); 1000 -> 12, -1000 -> -12;
+    ties go up: M = 0.5, 1 -> 1, -1 -> 0; quantization rounds half away from zero."""
+    assert FQ.requant_from_double(0.0123) == (1690499128, 37)
+    assert FQ.requant_from_double(0.5) == (1 << 30, 31)
+    acc = torch.tensor([1000, -1000], dtype=torch.int64)
+    assert FQ.requant_clamp(acc, 1690499128, 37, 0).tolist() == [12, -12]
+    assert FQ.requant_clamp(torch.tensor([1, -1, 3, -3]), 1 << 30, 31, 0).tolist() == [1, 0, 2, -1]
+    x = torch.tensor([0.5, -0.5, 1.5, -2.5, 1e9, -1e9, float("nan")])
+    assert FQ.quantize(x, 1.0, 0).tolist() == [1, -1, 2, -3, 127, -128, 0]
+    assert FQ.qparams_from_range(0.0, 0.0) == (1.0 / 256, 0)
+
+
+@test
 def rdae8_int8_matches_fovea_run_bit_for_bit():
     for method in ("minmax", "percentile"):
         compare("rdae8", method)
@@ -143,22 +157,23 @@ def training_mode_has_the_exact_values_and_reaches_every_weight():
 
 
 @test
-def finetune_checkpoints_resumes_and_writes_a_loadable_pt():
+def finetune_resumes_exactly_from_its_checkpoint():
+    """3 steps in one go and 2 steps then a resumed third give the same weights."""
     frames = denoise_frames()
     q, _ = fovea_int8("rdae8", frames, "percentile")
     d = tempfile.mkdtemp(dir=TMP, prefix="ft")
-    ckpt, out = os.path.join(d, "ckpt.pt"), os.path.join(d, "rdae8_qat.pt")
-    common = ["finetune", "rdae8", "--qparams", q, "--crop", "16", "--frames", "2", "--batch", "1",
-              "--ckpt", ckpt, "--ckpt-every", "1", "--out", out]
-    FQ.main(common + ["--steps", "2"])
-    assert torch.load(ckpt)["step"] == 2
-    FQ.main(common + ["--steps", "3"])
-    assert torch.load(ckpt)["step"] == 3
-    m = Z.load_zoo("rdae8", out)
+    common = ["finetune", "rdae8", "--qparams", q, "--crop", "16", "--frames", "2", "--batch", "1", "--ckpt-every", "1"]
+    FQ.main(common + ["--steps", "3", "--ckpt", os.path.join(d, "a.ckpt"), "--out", os.path.join(d, "a.pt")])
+    FQ.main(common + ["--steps", "2", "--ckpt", os.path.join(d, "b.ckpt"), "--out", os.path.join(d, "b2.pt")])
+    assert torch.load(os.path.join(d, "b.ckpt"))["step"] == 2
+    FQ.main(common + ["--steps", "3", "--ckpt", os.path.join(d, "b.ckpt"), "--out", os.path.join(d, "b.pt")])
+    a, b = Z.load_zoo("rdae8", os.path.join(d, "a.pt")), Z.load_zoo("rdae8", os.path.join(d, "b.pt"))
     base = Z.load_zoo("rdae8")
-    changed = sum(not torch.equal(a, b) for a, b in zip(m.state_dict().values(), base.state_dict().values()))
+    for (k, va), vb, v0 in zip(a.state_dict().items(), b.state_dict().values(), base.state_dict().values()):
+        assert torch.equal(va, vb), f"{k}: resumed run differs from the uninterrupted one"
+    changed = sum(not torch.equal(va, v0) for va, v0 in zip(a.state_dict().values(), base.state_dict().values()))
     assert changed > 0, "fine-tuning changed no weight"
-    assert torch.load(out)["qat"]["steps"] == 3
+    assert torch.load(os.path.join(d, "b.pt"))["qat"]["steps"] == 3
 
 
 if __name__ == "__main__":
