@@ -28,11 +28,13 @@ forward() is the training mode: every tensor carries the exact value and a
 float path for the gradient (the same operator in float on the dequantized
 inputs, the weights fake-quantized); the value is the exact one, the gradient
 the float path's (straight-through), zeroed where a quantized tensor clamps
-at its range.  The ranges stay those of the .fvq: after fine-tuning, export
-and calibrate again (the new ONNX file has another hash).
+at its range.  The ranges stay those of the .fvq: `finetune --export` writes
+them beside the fine-tuned ONNX file (tied to its hash), so that `fovea run`
+computes what training computed; `fovea calibrate` on the new file picks new
+ranges instead.
 
     /usr/bin/python3 host_tools/zoo/fakequant.py finetune rdae8 --qparams Q.fvq \\
-        --steps 200 --out models/rdae8_qat.pt [--data data/train] [--ckpt C.pt]
+        --steps 200 --out rdae8_qat.pt [--data data/train] [--ckpt C.pt] [--export rdae8_qat.onnx]
 """
 import argparse
 import ctypes
@@ -793,6 +795,27 @@ def finetune(args):
             os.replace(tmp, args.ckpt)
     Z.save_zoo(args.name, model, args.out, extra={"qat": {"steps": step, "qparams": os.path.basename(args.qparams)}})
     print(f"wrote {args.out}", flush=True)
+    if args.export:
+        export_with_ranges(model, args.name, args.export, args.qparams, step)
+
+
+def export_with_ranges(model, name, onnx_out, fvq_in, steps):
+    """The fine-tuned module as ONNX (export.py) and, beside it, the ranges the
+    fine-tuning saw as its .fvq (the same tensor names, the new file's hash):
+    `fovea run --precision int8` with it computes what training computed."""
+    import hashlib
+    import export as E
+    E.export(model, onnx_out, name, {"fovea.zoo_trained": f"fakequant.py finetune: {steps} steps from {fvq_in}"})
+    sha = hashlib.sha256(open(onnx_out, "rb").read()).hexdigest()
+    with open(fvq_in) as f:
+        lines = f.read().split("\n")
+    lines = [f"model {os.path.basename(onnx_out)}" if ln.startswith("model ") else
+             f"sha256 {sha}" if ln.startswith("sha256 ") else ln for ln in lines]
+    fvq_out = os.path.splitext(onnx_out)[0] + ".fvq"
+    with open(fvq_out + ".tmp", "w") as f:
+        f.write("\n".join(lines))
+    os.replace(fvq_out + ".tmp", fvq_out)
+    print(f"wrote {onnx_out} and {fvq_out} (the ranges of {fvq_in})", flush=True)
 
 
 def main(argv=None):
@@ -813,6 +836,8 @@ def main(argv=None):
     f.add_argument("--ckpt", default=None, help="checkpoint file: resumed from when it exists")
     f.add_argument("--ckpt-every", type=int, default=10)
     f.add_argument("--out", required=True, help="the fine-tuned .pt")
+    f.add_argument("--export", default=None, metavar="OUT.onnx",
+                   help="also export OUT.onnx and OUT.fvq (the ranges fine-tuning used, tied to OUT.onnx)")
     a = ap.parse_args(argv)
     torch.set_num_threads(1)
     finetune(a)
