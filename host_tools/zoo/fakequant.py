@@ -599,7 +599,7 @@ class FakeQuant:
                 continue
             x = feeds[name].to(torch.float32)
             xc = torch.where(torch.isnan(x), x, torch.clamp(x, -INPUT_LIMIT, INPUT_LIMIT))
-            env[name] = Value(x=xc.detach(), grad=xc if train else None)
+            env[name] = Value(x=xc.detach(), grad=xc if train and x.requires_grad else None)
         for n in g.nodes:
             ins = [env[t] if t in env else self._const_value(t) if t else None for t in n.inputs]
             env[n.outputs[0]] = self._node(n, ins, train)
@@ -621,7 +621,8 @@ class FakeQuant:
             out = Value(q=self._node_s8(n, ins))
         else:
             out = Value(x=self._node_f32(n, [self._float(t, v) if v is not None else None for t, v in zip(n.inputs, ins)]))
-        if train:
+        # the float path only where a gradient can flow (not the input stage, not DeepFocus's gate)
+        if train and any(v is not None and v.grad is not None and v.grad.requires_grad for v in ins):
             fl = self._node_float(n, ins)
             exact = self._float(y, out)
             if n.precision == "s8":
@@ -732,7 +733,7 @@ class FakeQuant:
     def forward(self, feeds, states=None):
         """Training mode: {output: float tensor} (exact values, STE gradients) and the next states."""
         outs = self.run(feeds, states, train=True)
-        return {t: v.grad for t, v in outs.items()}, self.next_states(outs)
+        return {t: self._grad_in(t, v) for t, v in outs.items()}, self.next_states(outs)
 
 
 # --- fine-tuning -----------------------------------------------------------------------
