@@ -205,6 +205,8 @@ class Graph:
                 node.inputs = n.input[:1]
                 node.attrs["scales"] = self.consts[n.input[2]].tolist() if len(n.input) > 2 and n.input[2] else None
                 node.attrs["sizes"] = self.consts[n.input[3]].tolist() if len(n.input) > 3 and n.input[3] else None
+            if n.op_type == "Conv" and (attrs.get("group", 1) != 1 or attrs.get("auto_pad", b"NOTSET") not in (b"NOTSET", "NOTSET")):
+                raise NotImplementedError(f"{onnx_path}: node \"{n.name}\": grouped or auto-padded Conv")
             if n.op_type not in SUPPORTED:
                 raise NotImplementedError(f"{onnx_path}: node \"{n.name}\" ({n.op_type}): not emulated by fakequant.py")
             self.nodes.append(node)
@@ -353,6 +355,16 @@ class Graph:
         out = torch.where(torch.isinf(f), torch.where(f > 0, 127, -128), out)
         return out
 
+    def out_bounds(self, n):
+        """[lo, hi] of an int8 output: [-128, 127] narrowed by a fused ReLU or Clip."""
+        so, zo = self.q[n.outputs[0]]
+        act = n.act or ("Identity", 0.0, 0.0)
+        if act[0] == "Relu":
+            return max(zo, -128), 127
+        if act[0] == "Clip":
+            return (int(quantize(torch.tensor([act[1]]), so, zo)[0]), int(quantize(torch.tensor([act[2]]), so, zo)[0]))
+        return -128, 127
+
     def conv_lowering(self, n, w, b):
         """Weights, bias and multipliers of an int8 Conv from float w, b (lower_s8.c)."""
         w = w.detach().to(torch.float32)
@@ -371,12 +383,7 @@ class Graph:
         act = n.act or ("Identity", 0.0, 0.0)
         pos = [requant_from_double(a / so) for a in acc_scale]
         neg = [requant_from_double(a / so * act[1]) for a in acc_scale] if act[0] == "LeakyRelu" else pos
-        lo, hi = -128, 127
-        if act[0] == "Relu":
-            lo = max(zo, -128)
-        if act[0] == "Clip":
-            lo = int(quantize(torch.tensor([act[1]]), so, zo)[0])
-            hi = int(quantize(torch.tensor([act[2]]), so, zo)[0])
+        lo, hi = self.out_bounds(n)
         col = lambda v: torch.tensor(v, dtype=torch.int64).view(1, -1, 1, 1)
         return dict(wq=wq.to(torch.float64), sw=sw, bias=bias, mp=col([p[0] for p in pos]), np=col([p[1] for p in pos]),
                     mn=col([p[0] for p in neg]), nn=col([p[1] for p in neg]), lo=lo, hi=hi)
@@ -627,9 +634,7 @@ class FakeQuant:
             exact = self._float(y, out)
             if n.precision == "s8":
                 s, zp = self.g.q[y]
-                lo, hi = -128, 127
-                if n.act and n.act[0] == "Relu":
-                    lo = max(zp, -128)
+                lo, hi = self.g.out_bounds(n)
                 mask = ((fl >= s * (lo - zp)) & (fl <= s * (hi - zp))).to(fl.dtype)
                 fl = STEMask.apply(fl, mask.detach())
             out.grad = exact + (fl - fl.detach())

@@ -10,8 +10,10 @@ arithmetic"), bit for bit, on the committed fixtures:
 The .fvq is made here by `fovea calibrate` on the same crops (minmax and
 percentile).  The training mode (straight-through gradients) has the exact
 values too, and its gradients reach every Conv weight.  `fakequant.py
-finetune` runs 2 steps with a checkpoint, resumes for a third and writes a
-.pt that load_zoo reads."""
+finetune` for 3 steps equals 2 steps, then a run resumed from the
+checkpoint for the third (the weights bit for bit), and writes a .pt that
+load_zoo reads.  The worked requantization examples of docs/numerics.md
+check the rounding of ties, which real data almost never hits."""
 import glob
 import os
 import shutil
