@@ -212,7 +212,7 @@ class Graph:
             self.nodes.append(node)
         self._fuse()
         self._stages()
-        self.ranges = read_fvq(fvq_path) if fvq_path else {}
+        self.ranges = read_fvq(fvq_path, onnx_path) if fvq_path else {}
         if fvq_path:
             self._lower()
 
@@ -389,14 +389,20 @@ class Graph:
                     mn=col([p[0] for p in neg]), nn=col([p[1] for p in neg]), lo=lo, hi=hi)
 
 
-def read_fvq(path):
+def read_fvq(path, onnx_path):
+    """The ranges of a .fvq, which must be the one made for onnx_path (its SHA-256)."""
+    import hashlib
     ranges = {}
     with open(path) as f:
         lines = f.read().split("\n")
     if not lines or lines[0].strip() != "fovea-qparams 1":
         raise ValueError(f"{path}: not a fovea-qparams 1 file")
+    with open(onnx_path, "rb") as f:
+        sha = hashlib.sha256(f.read()).hexdigest()
     for ln in lines[1:]:
         p = ln.split()
+        if len(p) == 2 and p[0] == "sha256" and p[1] != sha:
+            raise ValueError(f"{path}: made for another model file than {onnx_path} (sha256 {p[1][:12]}, the file has {sha[:12]})")
         if len(p) == 4 and p[0] == "range":
             ranges[p[1]] = (float(p[2]), float(p[3]))
         elif p and p[0] == "node" and len(p) == 3 and p[2] != "s8":
@@ -846,7 +852,10 @@ def main(argv=None):
                    help="also export OUT.onnx and OUT.fvq (the ranges fine-tuning used, tied to OUT.onnx)")
     a = ap.parse_args(argv)
     torch.set_num_threads(1)
-    finetune(a)
+    try:
+        finetune(a)
+    except (OSError, ValueError, NotImplementedError) as e:   # bad input: one line, not a traceback
+        raise SystemExit(f"fakequant.py {a.cmd}: {e}")
 
 
 if __name__ == "__main__":

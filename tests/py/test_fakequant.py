@@ -128,6 +128,19 @@ def requantization_follows_the_worked_examples():
 
 
 @test
+def a_qparams_file_of_another_model_is_refused():
+    bad = os.path.join(TMP, "other.fvq")
+    with open(bad, "w") as f:
+        f.write("fovea-qparams 1\nmodel rdae8.onnx\nsha256 " + "0" * 64 + "\nmethod minmax\nframes 1\nprecision int8\nend\n")
+    try:
+        FQ.FakeQuant(Z.load_zoo("rdae8"), os.path.join(ROOT, "models", "rdae8.onnx"), bad)
+    except ValueError as e:
+        assert "other.fvq" in str(e) and "another model file" in str(e), e
+    else:
+        raise AssertionError("a .fvq of another model file was accepted")
+
+
+@test
 def rdae8_int8_matches_fovea_run_bit_for_bit():
     for method in ("minmax", "percentile"):
         compare("rdae8", method)
