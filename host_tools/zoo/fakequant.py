@@ -773,7 +773,7 @@ def finetune(args):
         sampler = T.FocusSampler(views, crop=args.crop, seed=args.seed)
     else:
         root = args.data or os.path.join(Z.ROOT, "tests", "data", "denoise")
-        seqs = [D.load_sequence(s) for s in D.list_sequences(root)]
+        seqs = [D.load_sequence(s, use_cache=not args.no_cache) for s in D.list_sequences(root)]
         sampler = T.SequenceSampler(seqs, frames=args.frames, crop=args.crop, seed=args.seed)
     if not (views if focus else seqs):
         raise SystemExit(f"fakequant finetune: {root}: no training data")
@@ -847,6 +847,7 @@ def main(argv=None):
     f.add_argument("--seed", type=int, default=0)
     f.add_argument("--ckpt", default=None, help="checkpoint file: resumed from when it exists")
     f.add_argument("--ckpt-every", type=int, default=10)
+    f.add_argument("--no-cache", action="store_true", help="denoisers: read the EXR frames, write no data/cache")
     f.add_argument("--out", required=True, help="the fine-tuned .pt")
     f.add_argument("--export", default=None, metavar="OUT.onnx",
                    help="also export OUT.onnx and OUT.fvq (the ranges fine-tuning used, tied to OUT.onnx)")

@@ -177,7 +177,8 @@ def finetune_resumes_exactly_from_its_checkpoint():
     frames = denoise_frames()
     q, _ = fovea_int8("rdae8", frames, "percentile")
     d = tempfile.mkdtemp(dir=TMP, prefix="ft")
-    common = ["finetune", "rdae8", "--qparams", q, "--crop", "16", "--frames", "2", "--batch", "1", "--ckpt-every", "1"]
+    common = ["finetune", "rdae8", "--qparams", q, "--crop", "16", "--frames", "2", "--batch", "1", "--ckpt-every", "1",
+              "--no-cache"]
     FQ.main(common + ["--steps", "3", "--ckpt", os.path.join(d, "a.ckpt"), "--out", os.path.join(d, "a.pt")])
     FQ.main(common + ["--steps", "2", "--ckpt", os.path.join(d, "b.ckpt"), "--out", os.path.join(d, "b2.pt")])
     assert torch.load(os.path.join(d, "b.ckpt"))["step"] == 2
