@@ -12,7 +12,6 @@
 static int imin(int a, int b) { return a < b ? a : b; }
 static int imax(int a, int b) { return a > b ? a : b; }
 static int round_up(int v, int m) { return (v + m - 1) / m * m; }
-static int floor_div(int a, int b) { return a >= 0 ? a / b : -((-a + b - 1) / b); }
 
 static double now_ms(void) {
   struct timespec ts;
@@ -137,21 +136,16 @@ fv_status fv_fovea_opts_check(const fv_fovea_opts *o, fv_error *err) {
   return FV_OK;
 }
 
+/* The ring geometry of f, as the shared arithmetic takes it. */
+static fv_fovea_rings rings_of(const fv_foveated *f) {
+  fv_fovea_rings r = {f->o.radius, f->o.blend, f->num_rings, {0}};
+  for (int j = 0; j < f->num_rings; j++) r.outer[j] = f->rings[j].spec.outer;
+  return r;
+}
+
 int fv_foveated_ring_of(const fv_foveated *f, int64_t d2, float *w) {
-  const int b = f->o.blend;
-  for (int j = -1; j + 1 < f->num_rings; j++) {
-    const int64_t r = j < 0 ? f->o.radius : f->rings[j].spec.outer, rb = r + b;
-    if (d2 <= r * r) {
-      *w = 1;
-      return j;
-    }
-    if (d2 < rb * rb) {
-      *w = ((float)rb - sqrtf((float)d2)) / (float)b;
-      return j;
-    }
-  }
-  *w = 1;
-  return f->num_rings - 1;
+  const fv_fovea_rings r = rings_of(f);
+  return fv_fovea_ring_of(&r, d2, w);
 }
 
 /* The size multiple of a model (its deepest downsampling), found at the frame
@@ -291,59 +285,22 @@ static fv_window scaled(const fv_foveated *f, int s, int real) {
   return (fv_window){f->win.x0 / s, f->win.y0 / s, f->win.w / s, f->win.h / s, f->pad_w / s, f->pad_h / s};
 }
 
-/* dst (the ring's low_w x low_h per channel) = the s x s box means of the frame's pixels. */
-static void box_down(const fv_foveated *f, const fv_ring *r, int channels, const float *src, float *dst) {
-  const int s = r->spec.scale, fw = f->frame_w, fh = f->frame_h;
-  for (int c = 0; c < channels; c++)
-    for (int y = 0; y < r->low_h; y++)
-      for (int x = 0; x < r->low_w; x++) {
-        const int y1 = imin(y * s + s, fh), x1 = imin(x * s + s, fw);
-        float sum = 0;
-        for (int v = y * s; v < y1; v++)
-          for (int u = x * s; u < x1; u++) sum += src[((size_t)c * fh + v) * fw + u];
-        dst[((size_t)c * r->low_h + y) * r->low_w + x] = sum / (float)((y1 - y * s) * (x1 - x * s));
-      }
-}
-
-/* Bilinear sample position of frame pixel x at 1/s: index i0 and weight of i0 + 1. */
-static void bilinear_tap(int x, int s, int n, int *i0, int *i1, float *frac) {
-  const int num = 2 * x + 1 - s, den = 2 * s, i = floor_div(num, den);
-  *frac = (float)(num - i * den) / (float)den;  /* exact: den is a power of two */
-  *i0 = imin(imax(i, 0), n - 1), *i1 = imin(imax(i + 1, 0), n - 1);
-}
-
-/* Ring j's value of output k, channel c, at frame pixel x, y: its network's
- * result upsampled bilinearly, or the full-size filter result. */
-static float ring_value(const fv_foveated *f, int j, int k, int c, int x, int y) {
+/* Ring j's result as the composite reads it: its network's output at 1/S,
+ * upsampled bilinearly, or the full-size filter result. */
+static fv_fovea_layer ring_layer(const fv_foveated *f, int j, int k) {
   const fv_ring *r = &f->rings[j];
-  if (r->spec.kind == FV_RING_ATROUS) return r->out[k][((size_t)c * f->frame_h + y) * f->frame_w + x];
-  const int s = r->spec.scale, pw = round_up(r->low_w, r->align), ph = round_up(r->low_h, r->align);
-  int x0, x1, y0, y1;
-  float fx, fy;
-  bilinear_tap(y, s, r->low_h, &y0, &y1, &fy);
-  bilinear_tap(x, s, r->low_w, &x0, &x1, &fx);
-  const float *p = r->out[k] + (size_t)c * pw * ph;
-  const float top = p[(size_t)y0 * pw + x0] * (1 - fx) + p[(size_t)y0 * pw + x1] * fx;
-  const float bot = p[(size_t)y1 * pw + x0] * (1 - fx) + p[(size_t)y1 * pw + x1] * fx;
-  return top * (1 - fy) + bot * fy;
+  if (r->spec.kind == FV_RING_ATROUS) return (fv_fovea_layer){r->out[k], 1, 1, f->frame_w, f->frame_h, f->frame_w, f->frame_h};
+  return (fv_fovea_layer){r->out[k], 0, r->spec.scale, r->low_w, r->low_h, round_up(r->low_w, r->align),
+                          round_up(r->low_h, r->align)};
 }
 
 /* Frame-sized output k: the foveal window's pixels inside the disc, each ring
  * in its annulus, a linear ramp in radius over the blend width at each seam. */
 static void composite(const fv_foveated *f, int gx, int gy, int k, int channels, const float *fov, float *out) {
-  const size_t plane = (size_t)f->frame_w * f->frame_h, wplane = (size_t)f->win.w * f->win.h;
-  for (int y = 0; y < f->frame_h; y++)
-    for (int x = 0; x < f->frame_w; x++) {
-      const int64_t dx = x - gx, dy = y - gy;
-      float w;
-      const int j = fv_foveated_ring_of(f, dx * dx + dy * dy, &w);
-      const size_t at = j < 0 ? (size_t)(y - f->win.y0) * f->win.w + (size_t)(x - f->win.x0) : 0;  /* in the window */
-      float *o = out + (size_t)y * f->frame_w + x;
-      for (int c = 0; c < channels; c++) {
-        const float inner = j < 0 ? fov[c * wplane + at] : ring_value(f, j, k, c, x, y);
-        o[c * plane] = w == 1 ? inner : inner * w + ring_value(f, j + 1, k, c, x, y) * (1 - w);
-      }
-    }
+  const fv_fovea_rings rings = rings_of(f);
+  fv_fovea_layer layers[FV_MAX_RINGS];
+  for (int j = 0; j < f->num_rings; j++) layers[j] = ring_layer(f, j, k);
+  fv_fovea_composite(&rings, &f->win, gx, gy, channels, fov, layers, out);
 }
 
 int64_t fv_foveated_output_count(const fv_foveated *f, int k, int64_t d[4]) {
@@ -423,7 +380,7 @@ static fv_status run_network_ring(const fv_foveated *f, fv_ring *r, const float 
     dims(&f->g, t, d);
     dims(&r->m.graph, rt, rd);
     const int ch = (int)(d[0] * d[1]);
-    box_down(f, r, ch, inputs[i], low);
+    fv_fovea_box_down(ch, inputs[i], f->frame_w, f->frame_h, r->spec.scale, low);
     const fv_window lw = {0, 0, (int)rd[3], (int)rd[2], r->low_w, r->low_h};
     fv_window_gather(&lw, ch, low, buf);
     fv_interp_write(&r->m.interp, rt, buf);
@@ -441,11 +398,7 @@ static fv_status run_network_ring(const fv_foveated *f, fv_ring *r, const float 
  * upsampled; block by block of align x align frame pixels. */
 static void refresh_state(fv_foveated *f, int x0, int y0, int x1, int y1, float *buf) {
   const int a = f->align, bw = f->pad_w / a, bh = f->pad_h / a;
-  for (int by = 0; by < bh; by++)
-    for (int bx = 0; bx < bw; bx++) {
-      int *age = &f->state_age[by * bw + bx];
-      *age = bx * a >= x0 && (bx + 1) * a <= x1 && by * a >= y0 && (by + 1) * a <= y1 ? 0 : imin(*age + 1, 1 << 20);
-    }
+  fv_fovea_age_blocks(f->state_age, bw, bh, a, x0, y0, x1, y1);
   if (f->o.state_refresh == FV_STATE_KEEP) return;
   fv_ring *r = &f->rings[0];
   for (int i = 0; i < f->g.num_states; i++) {
@@ -454,16 +407,8 @@ static void refresh_state(fv_foveated *f, int x0, int y0, int x1, int y1, float 
     dims(&f->g, t, d);
     dims(&r->m.graph, rt, rd);
     fv_interp_read(&r->m.interp, rt, buf);  /* after its carry: the state of the next frame */
-    for (int by = 0; by < bh; by++)
-      for (int bx = 0; bx < bw; bx++) {
-        if (f->state_age[by * bw + bx] <= f->o.state_refresh) continue;
-        for (int64_t c = 0; c < d[0] * d[1]; c++)
-          for (int y = by * a / s; y < (by + 1) * a / s; y++)
-            for (int x = bx * a / s; x < (bx + 1) * a / s; x++) {
-              const int64_t ry = imin(y / r->spec.scale, (int)rd[2] - 1), rx = imin(x / r->spec.scale, (int)rd[3] - 1);
-              f->state[i][(c * d[2] + y) * d[3] + x] = buf[(c * rd[2] + ry) * rd[3] + rx];
-            }
-      }
+    fv_fovea_refresh_state(f->state_age, bw, bh, a, f->o.state_refresh, (int)(d[0] * d[1]), (int)d[2], (int)d[3], s, buf,
+                           (int)rd[2], (int)rd[3], r->spec.scale, f->state[i]);
   }
 }
 
@@ -504,10 +449,9 @@ static void write_window_inputs(fv_foveated *f, const float *const *inputs, floa
  * inside the window's inner sides, where the crop's zero padding and stale
  * state reach; then the refresh of what no window wrote. */
 static void write_back_state(fv_foveated *f, float *buf) {
-  const int m = f->o.state_margin;
-  const int x0 = f->win.x0 > 0 ? f->win.x0 + m : 0, y0 = f->win.y0 > 0 ? f->win.y0 + m : 0;
-  const int x1 = f->win.x0 + f->win.w < f->pad_w ? f->win.x0 + f->win.w - m : f->pad_w;
-  const int y1 = f->win.y0 + f->win.h < f->pad_h ? f->win.y0 + f->win.h - m : f->pad_h;
+  int r[4];
+  fv_fovea_written_rect(&f->win, f->pad_w, f->pad_h, f->o.state_margin, r);
+  const int x0 = r[0], y0 = r[1], x1 = r[2], y1 = r[3];
   for (int j = 0; j < f->g.num_states; j++) {
     const int t = f->g.states[j].output, s = tensor_scale(f, t);
     int64_t d[4];
@@ -517,6 +461,43 @@ static void write_back_state(fv_foveated *f, float *buf) {
     fv_window_scatter(&w, (int)(d[0] * d[1]), buf, f->state[j], x0 / s, y0 / s, x1 / s, y1 / s);
   }
   if (f->g.num_states) refresh_state(f, x0, y0, x1, y1, buf);
+}
+
+/* One axis of the need offsets: gaze g on the axis (the other at centre),
+ * its seed [g - reach, g + reach + 1) and the need [lo, hi) of it. */
+static fv_status need_on_axis(fv_foveated *f, int axis, int g, fv_span *seed, fv_span *need, fv_error *err) {
+  const int cx = axis ? f->frame_w / 2 : g, cy = axis ? g : f->frame_h / 2;
+  const fv_rect box = seed_box(f, cx, cy);
+  fv_rect n;
+  fv_status st = need_for(f, box, &n, err);
+  *seed = axis ? box.rows : box.cols, *need = axis ? n.rows : n.cols;
+  return st;
+}
+
+fv_status fv_foveated_need_offsets(fv_foveated *f, int axis, int *need_lo, int *need_hi, fv_error *err) {
+  const int frame = axis ? f->frame_h : f->frame_w, pad = axis ? f->pad_h : f->pad_w, size = axis ? f->win_h : f->win_w;
+  const int reach = f->o.radius + f->o.blend, base = frame / 2 / f->align * f->align;
+  for (int p = 0; p < f->align; p++) need_lo[p] = need_hi[p] = 0;
+  for (int g = base; g < base + 2 * f->align && g < frame; g++) {  /* every phase of both seed ends */
+    fv_span seed, need;
+    fv_status st = need_on_axis(f, axis, g, &seed, &need, err);
+    if (st) return st;
+    need_lo[seed.lo % f->align] = seed.lo - need.lo, need_hi[seed.hi % f->align] = need.hi - seed.hi;
+  }
+  /* the offsets must give place_window's origin at every gaze of the axis */
+  const fv_fovea_axis a = {frame, pad, f->align, size, need_lo, need_hi};
+  for (int g = 0; g < frame; g++) {
+    fv_span seed, need;
+    fv_status st = need_on_axis(f, axis, g, &seed, &need, err);
+    if (st) return st;
+    const int x0 = imin(need.lo / f->align * f->align, pad - size), fits = need.hi <= x0 + size;
+    int origin;
+    const int ok = fv_fovea_place_axis(&a, g, reach, &origin) == 0;
+    if (ok != fits || (fits && origin != x0))
+      return fv_fail(err, FV_ERR_UNSUPPORTED, "%s: foveation: the need of gaze %s %d is not the offsets' (origin %d, not %d)",
+                     f->g.path, axis ? "y" : "x", g, origin, x0);
+  }
+  return FV_OK;
 }
 
 fv_status fv_foveated_frame(fv_foveated *f, int gx, int gy, const float *const *inputs, float **outputs,

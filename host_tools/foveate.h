@@ -8,7 +8,7 @@
 
 #include "model.h"
 #include "../codegen/region.h"
-#include "../runtime/platform/frame_window.h"
+#include "../runtime/platform/foveation.h"
 
 /* What computes a ring outside the foveal disc (docs/foveation.md). */
 typedef enum fv_ring_kind {
@@ -23,7 +23,7 @@ typedef struct fv_ring_spec {
   char model[1024];   /* NETWORK: the model; "" for the foveal network */
 } fv_ring_spec;
 
-#define FV_MAX_RINGS 4
+#define FV_MAX_RINGS FV_FOVEA_MAX_RINGS
 
 /* What recurrent state outside the window does: kept as the window last
  * wrote it, or (refresh >= 0) replaced by the first ring's state, upsampled,
@@ -98,6 +98,11 @@ int64_t fv_foveated_output_count(const fv_foveated *f, int k, int64_t dims[4]);
 /* Whether graph input i is frame-sized (gathered / downsampled) and its channels. */
 int fv_foveated_input_frame_sized(const fv_foveated *f, int i);
 void fv_foveated_free(fv_foveated *f);
+
+/* The need offsets of one axis (0: x, 1: y) for fv_fovea_place_axis, align
+ * entries each, found with fv_region_need and checked against the window
+ * this file places at every gaze of the axis (generated foveated code). */
+fv_status fv_foveated_need_offsets(fv_foveated *f, int axis, int *need_lo, int *need_hi, fv_error *err);
 
 /* --foveated CONFIG (foveate_config.c; the format is in docs/foveation.md):
  * rings by eccentricity in degrees, converted to frame pixels with the
