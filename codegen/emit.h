@@ -7,7 +7,7 @@
 #include "boards.h"
 #include "ir.h"
 #include "planner.h"
-#include "../runtime/platform/frame_window.h"
+#include "../runtime/platform/foveation.h"
 
 typedef struct fv_emit_opts {
   const char *model_name;      /* C identifier prefix and fv_model.name */
@@ -26,6 +26,32 @@ typedef struct fv_emit_opts {
 /* Writes DIR/model.c, model.h, weights.c, weights.h, model_run.c, Makefile and
  * DIR/fovea/ (the runtime sources the model uses). */
 fv_status fv_emit(const fv_graph *g, const fv_mem_plan *plan, const fv_emit_opts *o, const char *dir, fv_error *err);
+
+/* A foveated compile (docs/foveation.md): each path is a plain fv_emit of the
+ * model at its size into DIR/<name>/; fv_emit_foveated writes what joins them:
+ * DIR/foveated.c (the fv_fovea_plan of runtime/platform/foveation.h), the
+ * Makefile of foveated_run, and the runtime it adds (DIR/fovea/). */
+typedef struct fv_emit_fovea_path {
+  const char *name;             /* "window", "ring1", ...: its directory, and fv_fovea_<name> */
+  const fv_graph *g;            /* as emitted: its state tensors' storage and place */
+  const fv_mem_plan *plan;
+  int scale, w, h, low_w, low_h;
+} fv_emit_fovea_path;
+
+typedef struct fv_emit_foveated_opts {
+  const char *model_name, *source, *config, *precision, *board_cflags;
+  int frame_w, frame_h, pad_w, pad_h, align;
+  fv_fovea_rings rings;
+  int state_margin, state_refresh;
+  const int *need[4];           /* x lo, x hi, y lo, y hi: align entries each (fv_fovea_axis) */
+  int num_states;
+  const char *const *state_names;  /* the state inputs, in the order of the plan */
+  const int *state_scale;
+  fv_emit_fovea_path window;
+  fv_emit_fovea_path ring[FV_FOVEA_MAX_RINGS];  /* rings.num_rings */
+} fv_emit_foveated_opts;
+
+fv_status fv_emit_foveated(const fv_emit_foveated_opts *o, const char *dir, fv_error *err);
 
 /* Whether the emitter can run node `node` inside a band of a fused chain for
  * this board (fv_plan_config.can_band). */

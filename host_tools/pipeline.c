@@ -36,7 +36,12 @@ static const char *compile_usage =
     "                  in place, each input's clamp a fovea.Sanitize layer\n"
     "  --io arena      (--plan) they are copied into the arena (a what-if)\n"
     "                  (default: as the generated code does it: the caller's buffers unless the frame\n"
-    "                  is padded or an output is converted on the way out)\n";
+    "                  is padded or an output is converted on the way out)\n"
+    "  --foveated CONFIG  (-o) a foveated entry instead (docs/foveation.md): the model at the foveal\n"
+    "                  window's size (DIR/window/) and at each ring's 1/S (DIR/ring1/ ...), and\n"
+    "                  foveated_run, which takes the gaze per frame and composites them as fovea run\n"
+    "                  --gaze --foveated CONFIG does, bit for bit (network rings of the same model only)\n"
+    "  --fovea-radius PX  (with --foveated) the disc's radius instead of the config's\n";
 
 void fv_compile_opts_default(fv_compile_opts *o) {
   memset(o, 0, sizeof *o);
@@ -55,6 +60,8 @@ static int bad(const char *msg, const char *flag, const char *value) {
 static int check_mode(fv_compile_opts *o, const char *qparams) {
   if (o->plan && o->out_dir) return bad("--plan prints the plan and writes no code", "-o", o->out_dir);
   if (!o->plan && o->io != FV_IO_AUTO) return bad("only with --plan (the generated code decides)", "--io", NULL);
+  if (o->plan && o->foveated) return bad("a foveated compile writes code (-o)", "--foveated", o->foveated);
+  if (o->fovea_radius && !o->foveated) return bad("only with --foveated CONFIG", "--fovea-radius", NULL);
   if (fv_parse_precision(o->precision_name, &o->precision) || o->precision.acc != FV_PRECISION_FP32)
     return bad("expected int8, fp16, fp32 or mixed", "--precision", o->precision_name);
   if (o->plan && o->precision.mode == FV_MODE_MIXED)
@@ -86,6 +93,9 @@ int fv_compile_parse_args(int argc, char **argv, fv_compile_opts *o) {
       if (fv_int_flag("compile", a, argv[++i], 1, FV_COMPILE_MAX_BAND_ROWS, "a row count", &o->band_rows)) return 2;
     } else if (!strcmp(a, "--size")) {
       if (fv_parse_size(argv[++i], &o->width, &o->height)) return bad("expected WxH, e.g. 1280x720", a, v);
+    } else if (!strcmp(a, "--foveated")) o->foveated = argv[++i];
+    else if (!strcmp(a, "--fovea-radius")) {
+      if (fv_int_flag("compile", a, argv[++i], 1, 1 << 16, "a radius in pixels", &o->fovea_radius)) return 2;
     } else if (!strcmp(a, "--io")) {
       if (strcmp(v, "arena") && strcmp(v, "caller")) return bad("expected arena or caller", a, v);
       o->io = !strcmp(argv[++i], "caller") ? FV_IO_CALLER : FV_IO_ARENA;

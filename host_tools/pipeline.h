@@ -37,6 +37,8 @@ typedef struct fv_compile_opts {
   int untiled;                  /* 1: every layer on whole tensors (no fused chains) */
   int band_rows;                /* > 0: force this band height on every chain (tests) */
   fv_compile_io io;             /* --plan --io; AUTO: as the generated code does it */
+  const char *foveated;         /* --foveated CONFIG: the foveated entry (host_tools/generate_foveated.c) */
+  int fovea_radius;             /* --fovea-radius PX: > 0 overrides the config's disc */
 } fv_compile_opts;
 
 void fv_compile_opts_default(fv_compile_opts *o);

@@ -1,0 +1,362 @@
+/* foveated_run: the runner of a foveated compile (fovea compile --foveated,
+ * docs/foveation.md), with the I/O of `fovea run --gaze`.
+ *   foveated_run --input NAME=FILE.npy ... --out DIR        one frame; DIR/<output>.npy
+ *   foveated_run --frames 'GLOB' --out DIR                  each match a directory of <input>.npy;
+ *                                                           recurrent state carried; DIR/<frame>/<output>.npy
+ *   --gaze X,Y        the gaze in frame pixels (default: the frame's centre)
+ *   --gaze-file F     the gaze per frame, one 'X,Y' a line (the last repeats)
+ *   --fovea-radius PX the disc's radius instead of the compiled one; its need must fit the
+ *                     compiled window (a larger one is an error: recompile with --fovea-radius)
+ *   --times           print each frame's time per path
+ * Each frame prints `foveal region x0,y0,x1,y1`: the window the full network
+ * computed, clipped to the frame.  Memory is allocated once at start-up. */
+#include <errno.h>
+#include <glob.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/stat.h>
+#include <time.h>
+
+#include "fovea/fp16.h"
+#include "fovea/kernels.h"
+#include "foveation.h"
+#include "npy_frame.h"
+
+#define MAX_IO 16
+#define MAX_STATES 16
+
+extern const fv_fovea_plan fv_fovea_compiled;  /* foveated.c */
+
+/* A path's model with its memory and its own input and output planes. */
+typedef struct path_run {
+  const fv_fovea_path *p;
+  void *ctx;
+  unsigned char *arena, *state;
+  float *in[MAX_IO], *out[MAX_IO];
+  double ms;
+} path_run;
+
+static size_t io_count(const fv_model_io *io) { return (size_t)io->dims[0] * io->dims[1] * io->dims[2] * io->dims[3]; }
+static int channels(const fv_model_io *io) { return io->dims[0] * io->dims[1]; }
+
+static void *alloc_floats(size_t n, const char *what) {
+  float *p = n < ((size_t)-1) / sizeof(float) ? calloc(n + 1, sizeof(float)) : NULL;
+  if (!p) fprintf(stderr, "foveated_run: cannot allocate %s (%zu floats)\n", what, n);
+  return p;
+}
+
+static double now_ms(void) {
+  struct timespec ts;
+  clock_gettime(CLOCK_MONOTONIC, &ts);
+  return ts.tv_sec * 1e3 + ts.tv_nsec * 1e-6;
+}
+
+static int path_init(path_run *r, const fv_fovea_path *p) {
+  const fv_model *m = p->model;
+  r->p = p;
+  r->ctx = aligned_alloc(m->align, (m->context_size + m->align - 1) / m->align * m->align);
+  r->arena = aligned_alloc(m->align, (m->arena_size + m->align - 1) / m->align * m->align);
+  r->state = aligned_alloc(m->align, (m->state_size + m->align - 1) / m->align * m->align);
+  if (!r->ctx || !r->arena || !r->state || m->num_inputs > MAX_IO || m->num_outputs > MAX_IO || m->init(r->ctx, r->arena, r->state)) {
+    fprintf(stderr, "foveated_run: cannot set up the %s path\n", p->name);
+    return 1;
+  }
+  for (int i = 0; i < m->num_inputs; i++)
+    if (!(r->in[i] = alloc_floats(io_count(&m->inputs[i]), m->inputs[i].name))) return 1;
+  for (int i = 0; i < m->num_outputs; i++)
+    if (!(r->out[i] = alloc_floats(io_count(&m->outputs[i]), m->outputs[i].name))) return 1;
+  return 0;
+}
+
+static int path_run_once(path_run *r) {
+  const double t0 = now_ms();
+  const int rc = r->p->model->run(r->ctx, (const float *const *)r->in, r->out);
+  r->ms += now_ms() - t0;
+  if (rc) fprintf(stderr, "foveated_run: the %s path failed (%d)\n", r->p->name, rc);
+  return rc;
+}
+
+/* State j of a path as floats, and back, in the storage of its state block. */
+static void state_read(const path_run *r, int j, float *dst) {
+  const fv_fovea_state *s = &r->p->states[j];
+  const size_t n = (size_t)s->channels * s->h * s->w;
+  const unsigned char *at = r->state + s->offset;
+  if (s->storage == FV_FOVEA_S8) fv_dequantize_s8_ref((const int8_t *)at, n, s->scale, s->zero_point, dst);
+  else if (s->storage == FV_FOVEA_F16) fv_f16_to_f32_ref((const uint16_t *)at, n, dst);
+  else memcpy(dst, at, n * sizeof *dst);
+}
+
+static void state_write(path_run *r, int j, const float *src) {
+  const fv_fovea_state *s = &r->p->states[j];
+  const size_t n = (size_t)s->channels * s->h * s->w;
+  unsigned char *at = r->state + s->offset;
+  if (s->storage == FV_FOVEA_S8) fv_quantize_s8_ref(src, n, s->scale, s->zero_point, (int8_t *)at);
+  else if (s->storage == FV_FOVEA_F16) fv_f32_to_f16_ref(src, n, (uint16_t *)at);
+  else memcpy(at, src, n * sizeof *src);
+}
+
+/* Everything a frame needs, allocated once. */
+typedef struct foveated {
+  const fv_fovea_plan *plan;
+  fv_fovea_rings rings;
+  path_run window, ring[FV_FOVEA_MAX_RINGS];
+  float *frame_in[MAX_IO], *frame_out[MAX_IO];
+  float *state[MAX_STATES];   /* the full-frame state, at each state's scale of the padded frame */
+  float *buf, *low;           /* one state plane set; one ring input at 1/S */
+  int *age;
+  fv_window win;
+} foveated;
+
+static int foveated_init(foveated *f, const fv_fovea_plan *plan) {
+  memset(f, 0, sizeof *f);
+  f->plan = plan, f->rings = plan->rings;
+  const fv_model *m = plan->window.model;
+  if (plan->num_states > MAX_STATES || path_init(&f->window, &plan->window)) return 1;
+  for (int j = 0; j < plan->rings.num_rings; j++)
+    if (path_init(&f->ring[j], &plan->ring[j])) return 1;
+  const size_t frame = (size_t)plan->frame_w * plan->frame_h;
+  size_t most = 1;
+  for (int i = 0; i < m->num_inputs; i++) {
+    if (!(f->frame_in[i] = alloc_floats(channels(&m->inputs[i]) * frame, m->inputs[i].name))) return 1;
+    for (int j = 0; j < plan->rings.num_rings; j++) {
+      const size_t low = (size_t)channels(&m->inputs[i]) * plan->ring[j].low_w * plan->ring[j].low_h;
+      most = low > most ? low : most;
+    }
+  }
+  for (int i = 0; i < m->num_outputs; i++)
+    if (!(f->frame_out[i] = alloc_floats(channels(&m->outputs[i]) * frame, m->outputs[i].name))) return 1;
+  size_t state_most = 1;
+  for (int j = 0; j < plan->num_states; j++) {
+    const int s = plan->state_scale[j];
+    const fv_fovea_state *ws = &plan->window.states[j];
+    if (!(f->state[j] = alloc_floats((size_t)ws->channels * (plan->pad_h / s) * (plan->pad_w / s), "the state"))) return 1;
+    const fv_fovea_path *paths[1 + FV_FOVEA_MAX_RINGS] = {&plan->window, &plan->ring[0]};
+    for (int k = 0; k < (plan->rings.num_rings ? 2 : 1); k++) {
+      const size_t n = (size_t)paths[k]->states[j].channels * paths[k]->states[j].h * paths[k]->states[j].w;
+      state_most = n > state_most ? n : state_most;
+    }
+  }
+  const size_t blocks = (size_t)(plan->pad_w / plan->align) * (plan->pad_h / plan->align);
+  if (!(f->buf = alloc_floats(state_most, "the state buffer")) || !(f->low = alloc_floats(most, "the ring input")) ||
+      !(f->age = calloc(blocks + 1, sizeof *f->age)))
+    return 1;
+  for (size_t b = 0; b < blocks; b++) f->age[b] = 1 << 20;  /* never written: older than any refresh */
+  return 0;
+}
+
+/* State j's window: the foveal window at the state's scale of the padded frame. */
+static fv_window state_window(const foveated *f, int j) {
+  const int s = f->plan->state_scale[j];
+  return (fv_window){f->win.x0 / s, f->win.y0 / s, f->win.w / s, f->win.h / s, f->plan->pad_w / s, f->plan->pad_h / s};
+}
+
+/* The window's state out into the full-frame state, then the refresh of what
+ * no window wrote from ring 0's (foveation.h). */
+static void write_back_state(foveated *f) {
+  const fv_fovea_plan *plan = f->plan;
+  if (!plan->num_states) return;
+  int r[4];
+  fv_fovea_written_rect(&f->win, plan->pad_w, plan->pad_h, plan->state_margin, r);
+  for (int j = 0; j < plan->num_states; j++) {
+    const int s = plan->state_scale[j];
+    const fv_window sw = state_window(f, j);
+    state_read(&f->window, j, f->buf);
+    fv_window_scatter(&sw, plan->window.states[j].channels, f->buf, f->state[j], r[0] / s, r[1] / s, r[2] / s, r[3] / s);
+  }
+  const int a = plan->align, bw = plan->pad_w / a, bh = plan->pad_h / a;
+  fv_fovea_age_blocks(f->age, bw, bh, a, r[0], r[1], r[2], r[3]);
+  if (plan->state_refresh < 0) return;
+  for (int j = 0; j < plan->num_states; j++) {
+    const fv_fovea_state *rs = &plan->ring[0].states[j];
+    state_read(&f->ring[0], j, f->buf);
+    fv_fovea_refresh_state(f->age, bw, bh, a, plan->state_refresh, rs->channels, plan->pad_h / plan->state_scale[j],
+                           plan->pad_w / plan->state_scale[j], plan->state_scale[j], f->buf, rs->h, rs->w,
+                           plan->ring[0].scale, f->state[j]);
+  }
+}
+
+/* One frame of frame_in at gaze (gx, gy) into frame_out. */
+static int foveated_frame(foveated *f, int gx, int gy) {
+  const fv_fovea_plan *plan = f->plan;
+  const fv_model *m = plan->window.model;
+  int x0, y0;
+  const int reach = f->rings.radius + f->rings.blend;
+  if (fv_fovea_place_axis(&plan->x, gx, reach, &x0) || fv_fovea_place_axis(&plan->y, gy, reach, &y0)) {
+    fprintf(stderr, "foveated_run: gaze %d,%d needs more than the %dx%d window\n", gx, gy, plan->window.w, plan->window.h);
+    return 2;
+  }
+  f->win = (fv_window){x0, y0, plan->window.w, plan->window.h, plan->frame_w, plan->frame_h};
+  for (int i = 0; i < m->num_inputs; i++) fv_window_gather(&f->win, channels(&m->inputs[i]), f->frame_in[i], f->window.in[i]);
+  for (int j = 0; j < plan->num_states; j++) {
+    const fv_window sw = state_window(f, j);
+    fv_window_gather(&sw, plan->window.states[j].channels, f->state[j], f->buf);
+    state_write(&f->window, j, f->buf);
+  }
+  if (path_run_once(&f->window)) return 1;
+  for (int k = 0; k < f->rings.num_rings; k++) {
+    path_run *r = &f->ring[k];
+    for (int i = 0; i < m->num_inputs; i++) {
+      const fv_window lw = {0, 0, r->p->w, r->p->h, r->p->low_w, r->p->low_h};  /* padded by edge repeat */
+      fv_fovea_box_down(channels(&m->inputs[i]), f->frame_in[i], plan->frame_w, plan->frame_h, r->p->scale, f->low);
+      fv_window_gather(&lw, channels(&m->inputs[i]), f->low, r->in[i]);
+    }
+    if (path_run_once(r)) return 1;
+  }
+  write_back_state(f);
+  for (int o = 0; o < m->num_outputs; o++) {
+    fv_fovea_layer layers[FV_FOVEA_MAX_RINGS];
+    for (int k = 0; k < f->rings.num_rings; k++) {
+      const fv_fovea_path *p = f->ring[k].p;
+      layers[k] = (fv_fovea_layer){f->ring[k].out[o], 0, p->scale, p->low_w, p->low_h, p->w, p->h};
+    }
+    fv_fovea_composite(&f->rings, &f->win, gx, gy, channels(&m->outputs[o]), f->window.out[o], layers, f->frame_out[o]);
+  }
+  return 0;
+}
+
+static int load_input(const fv_model_io *io, size_t count, const char *path, float *dst) {
+  fv_npy_info info;
+  fv_error err = {0};
+  if (fv_npy_load(path, dst, count * sizeof(float), &info, &err)) {
+    fprintf(stderr, "foveated_run: %s\n", err.msg);
+    return 1;
+  }
+  if (info.dtype != FV_NPY_F32 || info.bytes != count * sizeof(float)) {
+    fprintf(stderr, "foveated_run: %s: input \"%s\" needs %zu float32 values (the whole frame)\n", path, io->name, count);
+    return 1;
+  }
+  return 0;
+}
+
+static int save_outputs(const foveated *f, const char *dir) {
+  const fv_model *m = f->plan->window.model;
+  if (mkdir(dir, 0777) && errno != EEXIST) {
+    fprintf(stderr, "foveated_run: %s: cannot create: %s\n", dir, strerror(errno));
+    return 1;
+  }
+  for (int i = 0; i < m->num_outputs; i++) {
+    const int64_t dims[4] = {m->outputs[i].dims[0], m->outputs[i].dims[1], f->plan->frame_h, f->plan->frame_w};
+    char path[4096];
+    fv_error err = {0};
+    snprintf(path, sizeof path, "%s/%s.npy", dir, m->outputs[i].name);
+    if (fv_npy_save(path, FV_NPY_F32, dims, 4, f->frame_out[i], &err)) {
+      fprintf(stderr, "foveated_run: %s\n", err.msg);
+      return 1;
+    }
+  }
+  return 0;
+}
+
+/* "X,Y" inside the frame, else -1. */
+static int parse_gaze(const char *s, const fv_fovea_plan *plan, int *x, int *y) {
+  char tail;
+  if (sscanf(s, "%d,%d%c", x, y, &tail) != 2 && sscanf(s, "%d %d%c", x, y, &tail) != 2) return -1;
+  return *x < 0 || *y < 0 || *x >= plan->frame_w || *y >= plan->frame_h ? -1 : 0;
+}
+
+/* The gaze of the next frame: the next line of the gaze file, else the last. */
+static int next_gaze(FILE *file, const fv_fovea_plan *plan, int frame, int *x, int *y) {
+  char line[256];
+  if (!file || !fgets(line, sizeof line, file)) return 0;
+  line[strcspn(line, "\r\n")] = 0;
+  if (parse_gaze(line, plan, x, y)) {
+    fprintf(stderr, "foveated_run: --gaze-file: line %d: expected X,Y inside the %dx%d frame\n", frame + 1, plan->frame_w,
+            plan->frame_h);
+    return 2;
+  }
+  return 0;
+}
+
+static const char *usage =
+    "usage: foveated_run --input NAME=FILE.npy ... | --frames 'GLOB'  --out DIR\n"
+    "                    [--gaze X,Y | --gaze-file F] [--fovea-radius PX] [--times]\n";
+
+int main(int argc, char **argv) {
+  const fv_fovea_plan *plan = &fv_fovea_compiled;
+  const fv_model *m = plan->window.model;
+  const char *out = NULL, *frames = NULL, *given[MAX_IO] = {0};
+  int gx = plan->frame_w / 2, gy = plan->frame_h / 2, times = 0;
+  FILE *gaze_file = NULL;
+  static foveated f;  /* large: not on the stack */
+  int radius = plan->rings.radius;
+  for (int i = 1; i < argc; i++) {
+    const char *a = argv[i], *v = i + 1 < argc ? argv[i + 1] : NULL;
+    if (!strcmp(a, "--help")) return fputs(usage, stdout), 0;
+    if (!strcmp(a, "--times")) times = 1;
+    else if (!v) return fprintf(stderr, "foveated_run: unexpected argument '%s'\n%s", a, usage), 2;
+    else if (!strcmp(a, "--out")) out = argv[++i];
+    else if (!strcmp(a, "--frames")) frames = argv[++i];
+    else if (!strcmp(a, "--gaze")) {
+      if (parse_gaze(argv[++i], plan, &gx, &gy))
+        return fprintf(stderr, "foveated_run: --gaze %s: expected X,Y inside the %dx%d frame\n", v, plan->frame_w, plan->frame_h), 2;
+    } else if (!strcmp(a, "--gaze-file")) {
+      if (!(gaze_file = fopen(argv[++i], "r")))
+        return fprintf(stderr, "foveated_run: --gaze-file %s: %s\n", v, strerror(errno)), 2;
+    } else if (!strcmp(a, "--fovea-radius")) {
+      char *end;
+      radius = (int)strtol(argv[++i], &end, 10);
+      const int inner_ring = plan->rings.num_rings > 1 ? plan->rings.outer[0] : 1 << 30;
+      if (*end || radius < 1 || radius + plan->rings.blend > inner_ring)
+        return fprintf(stderr, "foveated_run: --fovea-radius %s: expected 1 to %d px (the first ring's radius less the blend)\n",
+                       v, inner_ring - plan->rings.blend), 2;
+    } else if (!strcmp(a, "--input")) {
+      const char *eq = strchr(argv[++i], '=');
+      int k = -1;
+      for (int j = 0; eq && j < m->num_inputs; j++)
+        if ((size_t)(eq - v) == strlen(m->inputs[j].name) && !strncmp(v, m->inputs[j].name, (size_t)(eq - v))) k = j;
+      if (k < 0) return fprintf(stderr, "foveated_run: --input %s: no such input\n", v), 2;
+      given[k] = eq + 1;
+    } else return fprintf(stderr, "foveated_run: unexpected argument '%s'\n%s", a, usage), 2;
+  }
+  if (!out) return fputs(usage, stderr), 2;
+  if (foveated_init(&f, plan)) return 1;
+  f.rings.radius = radius;
+  glob_t gl = {0};
+  size_t num_frames = 1;
+  if (frames) {
+    if (glob(frames, GLOB_ONLYDIR, NULL, &gl) || !gl.gl_pathc)
+      return fprintf(stderr, "foveated_run: %s: no frame directories match\n", frames), 1;
+    num_frames = gl.gl_pathc;
+  }
+  if (mkdir(out, 0777) && errno != EEXIST) return fprintf(stderr, "foveated_run: %s: cannot create: %s\n", out, strerror(errno)), 1;
+  int rc = 0;
+  double total = 0;
+  for (size_t n = 0; n < num_frames && !rc; n++) {
+    for (int i = 0; i < m->num_inputs && !rc; i++) {
+      char path[4096];
+      if (frames) snprintf(path, sizeof path, "%s/%s.npy", gl.gl_pathv[n], m->inputs[i].name);
+      else if (given[i]) snprintf(path, sizeof path, "%s", given[i]);
+      else {
+        fprintf(stderr, "foveated_run: input \"%s\" not given\n", m->inputs[i].name);
+        rc = 2;
+        break;
+      }
+      rc = load_input(&m->inputs[i], (size_t)channels(&m->inputs[i]) * plan->frame_w * plan->frame_h, path, f.frame_in[i]);
+    }
+    if (!rc) rc = next_gaze(gaze_file, plan, (int)n, &gx, &gy);
+    const double t0 = now_ms(), w0 = f.window.ms;
+    if (!rc) rc = foveated_frame(&f, gx, gy);
+    if (rc) break;
+    total += now_ms() - t0;
+    const int x1 = f.win.x0 + f.win.w, y1 = f.win.y0 + f.win.h;
+    printf("foveal region %d,%d,%d,%d\n", f.win.x0, f.win.y0, x1 < plan->frame_w ? x1 : plan->frame_w,
+           y1 < plan->frame_h ? y1 : plan->frame_h);
+    if (times) printf("time_ms %.4f window %.4f\n", now_ms() - t0, f.window.ms - w0);
+    char dir[4096];
+    const char *base = frames ? strrchr(gl.gl_pathv[n], '/') : NULL;
+    if (frames) snprintf(dir, sizeof dir, "%s/%s", out, base ? base + 1 : gl.gl_pathv[n]);
+    else snprintf(dir, sizeof dir, "%s", out);
+    rc = save_outputs(&f, dir);
+  }
+  if (!rc) {
+    printf("%s foveated: %zu frames, %.3f ms/frame: window %dx%d %.3f ms", m->name, num_frames, total / num_frames,
+           plan->window.w, plan->window.h, f.window.ms / num_frames);
+    for (int k = 0; k < f.rings.num_rings; k++)
+      printf(", ring %d (1/%d) %.3f ms", k + 1, plan->ring[k].scale, f.ring[k].ms / num_frames);
+    printf("\n");
+  }
+  if (frames) globfree(&gl);
+  if (gaze_file) fclose(gaze_file);
+  return rc;
+}
