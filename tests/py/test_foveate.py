@@ -15,6 +15,7 @@
 - `fovea budget --foveated`: per-ring costs are the cost model's at each size."""
 import os
 import re
+import shutil
 import subprocess
 import tempfile
 
@@ -147,19 +148,28 @@ def disc_errors(a, b, gx, gy, radius):
     return (float("inf") if mse == 0 else 10 * np.log10(1 / mse)), float(np.abs(e).max())
 
 
-@test
-def rdae8_saccade_recovers_in_the_documented_frames():
-    w, h, r = 640, 96, 8
-    d = os.path.join(TMP, "saccade")
+def noisy_sequence(d, w, h, frames):
+    """rdae8's inputs for `frames` frames under d/seq/f*: one random scene, fresh noise on the colour each frame."""
     rng = np.random.default_rng(9)
     clean = image_inputs("rdae8", w, h, 3)
-    for f in range(len(SACCADE)):
+    for f in range(frames):
         os.makedirs(os.path.join(d, "seq", f"f{f}"), exist_ok=True)
         for k, v in clean.items():
             x = v + (0.2 * rng.standard_normal(v.shape).astype(np.float32) if k == "color" else 0)
             np.save(os.path.join(d, "seq", f"f{f}", k + ".npy"), x.astype(np.float32))
-    with open(os.path.join(d, "gaze.txt"), "w") as g:
-        g.writelines(f"{x},{y}\n" for x, y in SACCADE)
+
+
+def write_gaze(path, gazes):
+    with open(path, "w") as g:
+        g.writelines(f"{x},{y}\n" for x, y in gazes)
+
+
+@test
+def rdae8_saccade_recovers_in_the_documented_frames():
+    w, h, r = 640, 96, 8
+    d = os.path.join(TMP, "saccade")
+    noisy_sequence(d, w, h, len(SACCADE))
+    write_gaze(os.path.join(d, "gaze.txt"), SACCADE)
     base = [FOVEA, "run", zoo("rdae8"), "--precision", "int8", "--qparams", qparams("rdae8"), "--frames",
             os.path.join(d, "seq", "f*")]
     fov = ["--gaze-file", os.path.join(d, "gaze.txt"), "--fovea-radius", str(r)]
@@ -347,6 +357,105 @@ def bad_foveation_options_fail_in_one_line():
         assert r.returncode != 0, extra
         lines = r.stderr.strip().splitlines()
         assert len(lines) == 1 and what in lines[0], (extra, r.stderr)
+
+
+# Generated code (fovea compile --foveated, foveated_run): rdae8 int8 at 640x96,
+# a 8 px disc and the network at 1/4 beyond it; the gaze moves
+# 24 px a frame, then jumps across the frame and moves back (the state refresh runs).
+GEN_GAZE = [(160, 48), (184, 48), (208, 40), (232, 48), (540, 48), (540, 48), (516, 56), (492, 56)]
+GEN_CONFIG = "degrees-per-pixel 1\nfovea 16\nblend 8\nring edge network 4\nstate refresh 2\n"
+# the boards foveated_run is built for and run on, each against the same reference
+GEN_BOARDS = {"host": ("", ""), "a76": ("aarch64-linux-gnu-", "qemu-aarch64 -cpu cortex-a76 -L /usr/aarch64-linux-gnu"),
+              "a53": ("aarch64-linux-gnu-", "qemu-aarch64 -cpu cortex-a53 -L /usr/aarch64-linux-gnu")}
+
+
+def regions(stdout):
+    return re.findall(r"^foveal region (\d+,\d+,\d+,\d+)$", stdout, re.M)
+
+
+_built = {}
+
+
+def built_foveated(board):
+    """fovea compile --foveated of GEN_CONFIG for board, foveated_run built; (dir, compile's stdout)."""
+    if board not in _built:
+        out = os.path.join(TMP, "c_" + board)
+        c = subprocess.run([FOVEA, "compile", zoo("rdae8"), "--precision", "int8", "--qparams", qparams("rdae8"), "--size",
+                            "640x96", "--board", board, "--foveated", write_config("gen.cfg", GEN_CONFIG), "--fovea-radius",
+                            "8", "-o", out], capture_output=True, text=True)
+        assert c.returncode == 0, c.stderr
+        m = subprocess.run(["make", "-s", "-C", out, f"CROSS_COMPILE={GEN_BOARDS[board][0]}"], capture_output=True, text=True)
+        assert m.returncode == 0, m.stderr[-2000:]
+        _built[board] = out, c.stdout
+    return _built[board]
+
+
+@test
+def generated_foveated_rdae8_int8_bit_exact_with_fovea_run():
+    """foveated_run's frames equal fovea run --gaze --foveated's bit for bit, on
+    every pixel of every frame, natively and under qemu (a76, a53), and it prints the same regions."""
+    d = os.path.join(TMP, "gen")
+    noisy_sequence(d, 640, 96, len(GEN_GAZE))
+    write_gaze(os.path.join(d, "gaze.txt"), GEN_GAZE)
+    frames = os.path.join(d, "seq", "f*")
+    r = subprocess.run([FOVEA, "run", zoo("rdae8"), "--precision", "int8", "--qparams", qparams("rdae8"), "--frames", frames,
+                        "--gaze-file", os.path.join(d, "gaze.txt"), "--foveated", write_config("gen.cfg", GEN_CONFIG),
+                        "--fovea-radius", "8", "--out", os.path.join(d, "ref")], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    want = regions(r.stdout)
+    assert len(want) == len(GEN_GAZE) and len(set(want)) > 4, want  # the window moved, and jumped
+    for board, (cross, qemu) in GEN_BOARDS.items():
+        if qemu and not shutil.which(qemu.split()[0]):
+            fvtest.skipped(f"{qemu.split()[0]} is not installed")
+            continue
+        out, _ = built_foveated(board)
+        g = subprocess.run(qemu.split() + [os.path.join(out, "foveated_run"), "--frames", frames, "--gaze-file",
+                                           os.path.join(d, "gaze.txt"), "--out", os.path.join(d, "o_" + board)],
+                           capture_output=True, text=True)
+        assert g.returncode == 0, g.stderr
+        assert regions(g.stdout) == want, (board, regions(g.stdout), want)
+        for f in range(len(GEN_GAZE)):
+            a = np.load(os.path.join(d, "ref", f"f{f}", "color_out.npy"))
+            b = np.load(os.path.join(d, "o_" + board, f"f{f}", "color_out.npy"))
+            assert a.shape == b.shape, (board, f, a.shape, b.shape)
+            bad = int(np.count_nonzero(a.view(np.uint32) != b.view(np.uint32)))
+            assert bad == 0, f"{board}: frame {f}: {bad} of {a.size} values differ from fovea run --gaze"
+        print(f"{board}: {len(GEN_GAZE)} frames bit-identical with fovea run --gaze; regions {' '.join(want)}")
+
+
+@test
+def generated_foveated_paths_are_plain_compiles_and_bad_use_fails_in_one_line():
+    """DIR/window/ is the plain compile at the window's size; what generated
+    foveation does not take is refused in one line, and so are bad runner flags."""
+    out, summary = built_foveated("host")
+    m = re.search(r"window (\d+)x(\d+)", summary)
+    assert m, summary
+    plain = os.path.join(TMP, "gen_plain_window")
+    p = subprocess.run([FOVEA, "compile", zoo("rdae8"), "--precision", "int8", "--qparams", qparams("rdae8"), "--size",
+                        f"{m.group(1)}x{m.group(2)}", "-o", plain], capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr
+    diff = subprocess.run(["diff", "-r", plain, os.path.join(out, "window")], capture_output=True, text=True)
+    assert diff.returncode == 0, diff.stdout[:2000]
+    cfg = write_config("gen_df.cfg", "degrees-per-pixel 1\nfovea 16\nblend 8\nring edge network 4\n")
+    for args, what in [([zoo("deepfocus"), "--precision", "fp32", "--size", "192x192", "--foveated", cfg], "not frame-sized"),
+                       ([zoo("rdae8"), "--precision", "fp32", "--size", "640x96", "--foveated", write_config(
+                           "gen_atrous.cfg", "degrees-per-pixel 1\nfovea 16\nblend 8\nring edge atrous\n")], "network S"),
+                       ([zoo("rdae8"), "--plan", "--foveated", cfg], "writes code"),
+                       ([zoo("rdae8"), "--fovea-radius", "8", "-o", os.path.join(TMP, "x")], "only with --foveated")]:
+        r = subprocess.run([FOVEA, "compile", *args] + ([] if "--plan" in args or "-o" in args else
+                                                         ["-o", os.path.join(TMP, "gen_bad")]), capture_output=True, text=True)
+        lines = r.stderr.strip().splitlines()
+        assert r.returncode != 0 and len(lines) == 1 and what in lines[0], (args, r.stderr)
+    d = os.path.join(TMP, "gen")  # the sequence of the bit-exact test, or a new one
+    if not os.path.isdir(os.path.join(d, "seq")):
+        noisy_sequence(d, 640, 96, 1)
+    for extra, what in [(["--gaze", "640,10"], "inside"), (["--gaze", "7"], "X,Y"), (["--fovea-radius", "0"], "expected"),
+                        (["--gaze", "300,48", "--fovea-radius", "60"], "needs more than"),
+                        (["--gaze-file", os.path.join(TMP, "missing.txt")], "missing.txt")]:
+        r = subprocess.run([os.path.join(out, "foveated_run"), "--frames", os.path.join(d, "seq", "f0"), "--out",
+                            os.path.join(TMP, "gen_bad_out"), *extra], capture_output=True, text=True)
+        lines = r.stderr.strip().splitlines()
+        assert r.returncode != 0 and len(lines) == 1 and what in lines[0], (extra, r.stderr)
 
 
 if __name__ == "__main__":
