@@ -106,6 +106,7 @@ typedef struct foveated {
   float *buf, *low;           /* one state plane set; one ring input at 1/S */
   int *age;
   fv_window win;
+  double gather_ms, state_ms, composite_ms;  /* summed over frames: the work around the paths */
 } foveated;
 
 static int foveated_init(foveated *f, const fv_fovea_plan *plan) {
@@ -187,23 +188,30 @@ static int foveated_frame(foveated *f, int gx, int gy) {
     return 2;
   }
   f->win = (fv_window){x0, y0, plan->window.w, plan->window.h, plan->frame_w, plan->frame_h};
+  double t0 = now_ms();
   for (int i = 0; i < m->num_inputs; i++) fv_window_gather(&f->win, channels(&m->inputs[i]), f->frame_in[i], f->window.in[i]);
   for (int j = 0; j < plan->num_states; j++) {
     const fv_window sw = state_window(f, j);
     fv_window_gather(&sw, plan->window.states[j].channels, f->state[j], f->buf);
     state_write(&f->window, j, f->buf);
   }
+  f->gather_ms += now_ms() - t0;
   if (path_run_once(&f->window)) return 1;
   for (int k = 0; k < f->rings.num_rings; k++) {
     path_run *r = &f->ring[k];
+    t0 = now_ms();
     for (int i = 0; i < m->num_inputs; i++) {
       const fv_window lw = {0, 0, r->p->w, r->p->h, r->p->low_w, r->p->low_h};  /* padded by edge repeat */
       fv_fovea_box_down(channels(&m->inputs[i]), f->frame_in[i], plan->frame_w, plan->frame_h, r->p->scale, f->low);
       fv_window_gather(&lw, channels(&m->inputs[i]), f->low, r->in[i]);
     }
+    f->gather_ms += now_ms() - t0;
     if (path_run_once(r)) return 1;
   }
+  t0 = now_ms();
   write_back_state(f);
+  const double t1 = now_ms();
+  f->state_ms += t1 - t0;
   for (int o = 0; o < m->num_outputs; o++) {
     fv_fovea_layer layers[FV_FOVEA_MAX_RINGS];
     for (int k = 0; k < f->rings.num_rings; k++) {
@@ -212,6 +220,7 @@ static int foveated_frame(foveated *f, int gx, int gy) {
     }
     fv_fovea_composite(&f->rings, &f->win, gx, gy, channels(&m->outputs[o]), f->window.out[o], layers, f->frame_out[o]);
   }
+  f->composite_ms += now_ms() - t1;
   return 0;
 }
 
@@ -335,14 +344,16 @@ int main(int argc, char **argv) {
       rc = load_input(&m->inputs[i], (size_t)channels(&m->inputs[i]) * plan->frame_w * plan->frame_h, path, f.frame_in[i]);
     }
     if (!rc) rc = next_gaze(gaze_file, plan, (int)n, &gx, &gy);
-    const double t0 = now_ms(), w0 = f.window.ms;
+    const double t0 = now_ms(), w0 = f.window.ms, r0 = f.ring[0].ms, g0 = f.gather_ms, s0 = f.state_ms, c0 = f.composite_ms;
     if (!rc) rc = foveated_frame(&f, gx, gy);
     if (rc) break;
     total += now_ms() - t0;
     const int x1 = f.win.x0 + f.win.w, y1 = f.win.y0 + f.win.h;
     printf("foveal region %d,%d,%d,%d\n", f.win.x0, f.win.y0, x1 < plan->frame_w ? x1 : plan->frame_w,
            y1 < plan->frame_h ? y1 : plan->frame_h);
-    if (times) printf("time_ms %.4f window %.4f\n", now_ms() - t0, f.window.ms - w0);
+    if (times)
+      printf("time_ms %.4f window %.4f ring1 %.4f gather %.4f state %.4f composite %.4f\n", now_ms() - t0, f.window.ms - w0,
+             f.ring[0].ms - r0, f.gather_ms - g0, f.state_ms - s0, f.composite_ms - c0);
     char dir[4096];
     const char *base = frames ? strrchr(gl.gl_pathv[n], '/') : NULL;
     if (frames) snprintf(dir, sizeof dir, "%s/%s", out, base ? base + 1 : gl.gl_pathv[n]);
@@ -354,7 +365,8 @@ int main(int argc, char **argv) {
            plan->window.w, plan->window.h, f.window.ms / num_frames);
     for (int k = 0; k < f.rings.num_rings; k++)
       printf(", ring %d (1/%d) %.3f ms", k + 1, plan->ring[k].scale, f.ring[k].ms / num_frames);
-    printf("\n");
+    printf("; gather and box means %.3f ms, state %.3f ms, composite %.3f ms\n", f.gather_ms / num_frames,
+           f.state_ms / num_frames, f.composite_ms / num_frames);
   }
   if (frames) globfree(&gl);
   if (gaze_file) fclose(gaze_file);

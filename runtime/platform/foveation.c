@@ -6,7 +6,11 @@
 
 static int imin(int a, int b) { return a < b ? a : b; }
 static int imax(int a, int b) { return a > b ? a : b; }
-static int floor_div(int a, int b) { return a >= 0 ? a / b : -((-a + b - 1) / b); }
+static int log2_of(int v) {  /* v a power of two */
+  int k = 0;
+  while ((1 << k) < v) k++;
+  return k;
+}
 
 int fv_fovea_ring_of(const fv_fovea_rings *r, int64_t d2, float *w) {
   const int b = r->blend;
@@ -25,37 +29,73 @@ int fv_fovea_ring_of(const fv_fovea_rings *r, int64_t d2, float *w) {
   return r->num_rings - 1;
 }
 
+/* Each box sums its rows top to bottom, each row left to right, so a row of
+ * boxes is summed in dst itself, one source row at a time, in that order. */
 void fv_fovea_box_down(int channels, const float *src, int frame_w, int frame_h, int s, float *dst) {
-  const int low_w = (frame_w + s - 1) / s, low_h = (frame_h + s - 1) / s;
+  const int low_w = (frame_w + s - 1) / s, low_h = (frame_h + s - 1) / s, full = frame_w / s;  /* full: boxes s wide */
   for (int c = 0; c < channels; c++)
-    for (int y = 0; y < low_h; y++)
-      for (int x = 0; x < low_w; x++) {
-        const int y1 = imin(y * s + s, frame_h), x1 = imin(x * s + s, frame_w);
-        float sum = 0;
-        for (int v = y * s; v < y1; v++)
-          for (int u = x * s; u < x1; u++) sum += src[((size_t)c * frame_h + v) * frame_w + u];
-        dst[((size_t)c * low_h + y) * low_w + x] = sum / (float)((y1 - y * s) * (x1 - x * s));
+    for (int y = 0; y < low_h; y++) {
+      float *d = dst + ((size_t)c * low_h + y) * low_w;
+      const int y1 = imin(y * s + s, frame_h);
+      for (int x = 0; x < low_w; x++) d[x] = 0;
+      for (int v = y * s; v < y1; v++) {
+        const float *row = src + ((size_t)c * frame_h + v) * frame_w;
+        for (int x = 0; x < full; x++)
+          for (int u = 0; u < s; u++) d[x] += row[x * s + u];
+        for (int x = full; x < low_w; x++)
+          for (int u = x * s; u < frame_w; u++) d[x] += row[u];
       }
+      for (int x = 0; x < low_w; x++) d[x] /= (float)((y1 - y * s) * (imin(x * s + s, frame_w) - x * s));
+    }
 }
 
-/* Bilinear sample position of frame pixel x at 1/s: index i0 and weight of
- * i1 = i0 + 1, both clamped to [0, n). */
-static void bilinear_tap(int x, int s, int n, int *i0, int *i1, float *frac) {
-  const int num = 2 * x + 1 - s, den = 2 * s, i = floor_div(num, den);
+/* Bilinear sample position of frame pixel x at 1/s (s = 1 << log2_s): index
+ * i0 and weight of i1 = i0 + 1, both clamped to [0, n). */
+static void bilinear_tap(int x, int s, int log2_s, int n, int *i0, int *i1, float *frac) {
+  const int num = 2 * x + 1 - s, den = 2 * s;
+  const int i = num >= 0 ? num >> (log2_s + 1) : -((-num + den - 1) >> (log2_s + 1));  /* floor(num / den) */
   *frac = (float)(num - i * den) / (float)den;  /* exact: den is a power of two */
   *i0 = imin(imax(i, 0), n - 1), *i1 = imin(imax(i + 1, 0), n - 1);
 }
 
-float fv_fovea_layer_value(const fv_fovea_layer *l, int frame_w, int frame_h, int c, int x, int y) {
-  if (l->direct) return l->data[((size_t)c * frame_h + y) * frame_w + x];
-  int x0, x1, y0, y1;
+/* Where layer l is read for frame pixel (x, y): the four taps' offsets in a
+ * plane and the weights, or (direct) the pixel itself. */
+typedef struct layer_taps {
+  size_t at[4];  /* top left, top right, bottom left, bottom right */
   float fx, fy;
-  bilinear_tap(y, l->scale, l->low_h, &y0, &y1, &fy);
-  bilinear_tap(x, l->scale, l->low_w, &x0, &x1, &fx);
-  const size_t pw = (size_t)l->pw;
-  const float *p = l->data + (size_t)c * pw * (size_t)l->ph;
-  const float top = p[(size_t)y0 * pw + x0] * (1 - fx) + p[(size_t)y0 * pw + x1] * fx;
-  const float bot = p[(size_t)y1 * pw + x0] * (1 - fx) + p[(size_t)y1 * pw + x1] * fx;
+} layer_taps;
+
+/* A layer's row of taps: what is the same along a row of the frame. */
+typedef struct layer_row {
+  size_t row0, row1;  /* the offsets of the two rows read */
+  float fy;
+  int log2_s;
+} layer_row;
+
+static layer_row row_of(const fv_fovea_layer *l, int frame_w, int y) {
+  layer_row r = {(size_t)y * frame_w, 0, 0, 0};
+  if (l->direct) return r;
+  int y0, y1;
+  r.log2_s = log2_of(l->scale);
+  bilinear_tap(y, l->scale, r.log2_s, l->low_h, &y0, &y1, &r.fy);
+  r.row0 = (size_t)y0 * l->pw, r.row1 = (size_t)y1 * l->pw;
+  return r;
+}
+
+static layer_taps taps_of(const fv_fovea_layer *l, const layer_row *r, int x) {
+  layer_taps t = {{r->row0 + x, 0, 0, 0}, 0, r->fy};
+  if (l->direct) return t;
+  int x0, x1;
+  bilinear_tap(x, l->scale, r->log2_s, l->low_w, &x0, &x1, &t.fx);
+  t.at[0] = r->row0 + x0, t.at[1] = r->row0 + x1, t.at[2] = r->row1 + x0, t.at[3] = r->row1 + x1;
+  return t;
+}
+
+static float tap_value(const fv_fovea_layer *l, const layer_taps *t, size_t plane, int c) {
+  if (l->direct) return l->data[c * plane + t->at[0]];
+  const float *p = l->data + (size_t)c * l->pw * (size_t)l->ph, fx = t->fx, fy = t->fy;
+  const float top = p[t->at[0]] * (1 - fx) + p[t->at[1]] * fx;
+  const float bot = p[t->at[2]] * (1 - fx) + p[t->at[3]] * fx;
   return top * (1 - fy) + bot * fy;
 }
 
@@ -63,18 +103,23 @@ void fv_fovea_composite(const fv_fovea_rings *r, const fv_window *win, int gx, i
                         const fv_fovea_layer *layers, float *out) {
   const int fw = win->frame_w, fh = win->frame_h;
   const size_t plane = (size_t)fw * fh, wplane = (size_t)win->w * win->h;
-  for (int y = 0; y < fh; y++)
+  for (int y = 0; y < fh; y++) {
+    layer_row rows[FV_FOVEA_MAX_RINGS];
+    for (int k = 0; k < r->num_rings; k++) rows[k] = row_of(&layers[k], fw, y);
     for (int x = 0; x < fw; x++) {
       const int64_t dx = x - gx, dy = y - gy;
       float w;
       const int j = fv_fovea_ring_of(r, dx * dx + dy * dy, &w);
       const size_t at = j < 0 ? (size_t)(y - win->y0) * win->w + (size_t)(x - win->x0) : 0;  /* in the window */
       float *o = out + (size_t)y * fw + x;
+      const layer_taps in = j < 0 ? (layer_taps){{0}, 0, 0} : taps_of(&layers[j], &rows[j], x);
+      const layer_taps next = w == 1 ? (layer_taps){{0}, 0, 0} : taps_of(&layers[j + 1], &rows[j + 1], x);
       for (int c = 0; c < channels; c++) {
-        const float inner = j < 0 ? fov[c * wplane + at] : fv_fovea_layer_value(&layers[j], fw, fh, c, x, y);
-        o[c * plane] = w == 1 ? inner : inner * w + fv_fovea_layer_value(&layers[j + 1], fw, fh, c, x, y) * (1 - w);
+        const float inner = j < 0 ? fov[c * wplane + at] : tap_value(&layers[j], &in, plane, c);
+        o[c * plane] = w == 1 ? inner : inner * w + tap_value(&layers[j + 1], &next, plane, c) * (1 - w);
       }
     }
+  }
 }
 
 int fv_fovea_place_axis(const fv_fovea_axis *a, int gaze, int reach, int *origin) {
@@ -100,17 +145,20 @@ void fv_fovea_age_blocks(int *age, int bw, int bh, int align, int x0, int y0, in
     }
 }
 
+/* Row by row of the state: each run of a stale block's pixels takes the
+ * ring's row, nearest upsampled. */
 void fv_fovea_refresh_state(const int *age, int bw, int bh, int align, int refresh, int channels, int h, int w, int s,
                             const float *ring_state, int rh, int rw, int ring_scale, float *state) {
-  const int a = align;
-  for (int by = 0; by < bh; by++)
+  const int side = align / s, k = log2_of(ring_scale);  /* a block's side in state pixels */
+  for (int y = 0; y < bh * side && y < h; y++) {
+    const int *ages = age + (size_t)(y / side) * bw, ry = imin(y >> k, rh - 1);
     for (int bx = 0; bx < bw; bx++) {
-      if (age[by * bw + bx] <= refresh) continue;
-      for (int c = 0; c < channels; c++)
-        for (int y = by * a / s; y < (by + 1) * a / s; y++)
-          for (int x = bx * a / s; x < (bx + 1) * a / s; x++) {
-            const int ry = imin(y / ring_scale, rh - 1), rx = imin(x / ring_scale, rw - 1);
-            state[((size_t)c * h + y) * w + x] = ring_state[((size_t)c * rh + ry) * rw + rx];
-          }
+      if (ages[bx] <= refresh) continue;
+      for (int c = 0; c < channels; c++) {
+        const float *src = ring_state + ((size_t)c * rh + ry) * rw;
+        float *dst = state + ((size_t)c * h + y) * w;
+        for (int x = bx * side; x < (bx + 1) * side; x++) dst[x] = src[imin(x >> k, rw - 1)];
+      }
     }
+  }
 }

@@ -39,9 +39,6 @@ typedef struct fv_fovea_layer {
  * edge boxes over the pixels they hold; low_w = ceil(frame_w / s). */
 void fv_fovea_box_down(int channels, const float *src, int frame_w, int frame_h, int s, float *dst);
 
-/* Layer l's value of channel c at frame pixel (x, y) (frame_w x frame_h when direct). */
-float fv_fovea_layer_value(const fv_fovea_layer *l, int frame_w, int frame_h, int c, int x, int y);
-
 /* out (channels planes of the frame) = the window's pixels (fov, win->w x
  * win->h per channel) inside the disc around (gx, gy), layers[k] in ring k,
  * the ramps between them. */
