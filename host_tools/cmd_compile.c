@@ -182,6 +182,7 @@ int fv_cmd_compile(int argc, char **argv) {
   fv_compile_opts o;
   int parsed = fv_compile_parse_args(argc, argv, &o);
   if (parsed) return parsed == 1 ? 0 : 2;
+  if (!o.plan && o.foveated) return fv_compile_generate_foveated(&o);  /* host_tools/generate_foveated.c */
   if (!o.plan) return fv_compile_generate(&o);  /* host_tools/generate.c */
   fv_error err = {0};
   fv_compiled c;

@@ -77,7 +77,6 @@ fv_status fv_generate(const fv_compile_opts *o, fv_generate_result *r, fv_error 
 }
 
 int fv_compile_generate(const fv_compile_opts *o) {
-  if (o->foveated) return fv_compile_generate_foveated(o);  /* generate_foveated.c */
   fv_error err = {0};
   fv_generate_result r;
   if (fv_generate(o, &r, &err)) {

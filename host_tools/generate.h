@@ -26,7 +26,7 @@ void fv_generate_name_final(fv_error *err, const char *tmp, const char *final);
 
 /* fovea compile without --plan, o parsed: the code and the summary line. */
 int fv_compile_generate(const fv_compile_opts *o);
-/* The same with o->foveated (generate_foveated.c). */
+/* fovea compile --foveated (generate_foveated.c): the paths, the runner, the summary line. */
 int fv_compile_generate_foveated(const fv_compile_opts *o);
 
 #endif

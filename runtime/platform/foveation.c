@@ -99,14 +99,44 @@ static float tap_value(const fv_fovea_layer *l, const layer_taps *t, size_t plan
   return top * (1 - fy) + bot * fy;
 }
 
+/* Half the width of the row at dy that lies within radius rb (d2 <= rb * rb), or -1. */
+static int half_span(int64_t rb, int64_t dy) {
+  if (dy * dy > rb * rb) return -1;
+  int64_t h = 0;
+  while ((h + 1) * (h + 1) + dy * dy <= rb * rb) h++;
+  return (int)h;
+}
+
+/* Pixels x0..x1 of row y beyond every seam: the last ring's upsample alone,
+ * its taps found for a chunk of the row, then each plane's run written. */
+static void outer_run(const fv_fovea_layer *l, const layer_row *row, int fw, size_t plane, int channels, int y, int x0,
+                      int x1, float *out) {
+  enum { CHUNK = 128 };
+  layer_taps taps[CHUNK];
+  for (int a = x0; a < x1; a += CHUNK) {
+    const int n = x1 - a < CHUNK ? x1 - a : CHUNK;
+    for (int i = 0; i < n; i++) taps[i] = taps_of(l, row, a + i);
+    for (int c = 0; c < channels; c++) {
+      float *o = out + c * plane + (size_t)y * fw + a;
+      for (int i = 0; i < n; i++) o[i] = tap_value(l, &taps[i], plane, c);
+    }
+  }
+}
+
 void fv_fovea_composite(const fv_fovea_rings *r, const fv_window *win, int gx, int gy, int channels, const float *fov,
                         const fv_fovea_layer *layers, float *out) {
-  const int fw = win->frame_w, fh = win->frame_h;
+  const int fw = win->frame_w, fh = win->frame_h, last = r->num_rings - 1;
   const size_t plane = (size_t)fw * fh, wplane = (size_t)win->w * win->h;
+  /* beyond this radius every pixel is the last ring's alone (fv_fovea_ring_of: past its inner seam) */
+  const int64_t reach = (last > 0 ? r->outer[last - 1] : r->radius) + r->blend;
   for (int y = 0; y < fh; y++) {
     layer_row rows[FV_FOVEA_MAX_RINGS];
     for (int k = 0; k < r->num_rings; k++) rows[k] = row_of(&layers[k], fw, y);
-    for (int x = 0; x < fw; x++) {
+    const int half = half_span(reach, y - gy);
+    const int xa = half < 0 ? fw : gx - half < 0 ? 0 : gx - half, xb = half < 0 ? fw : gx + half + 1 > fw ? fw : gx + half + 1;
+    outer_run(&layers[last], &rows[last], fw, plane, channels, y, 0, xa, out);
+    outer_run(&layers[last], &rows[last], fw, plane, channels, y, xb, fw, out);
+    for (int x = xa; x < xb; x++) {
       const int64_t dx = x - gx, dy = y - gy;
       float w;
       const int j = fv_fovea_ring_of(r, dx * dx + dy * dy, &w);
