@@ -117,7 +117,7 @@ fv_status fv_emit_foveated(const fv_emit_foveated_opts *o, const char *dir, fv_e
   if (!st) st = fv_emit_template_file(dir, "Makefile", "foveated.in", vars, err);
   static const char *const runtime[] = {"runtime/platform/foveation.c", "runtime/platform/foveation.h",
                                         "runtime/platform/frame_window.c", "runtime/platform/frame_window.h",
-                                        "codegen/templates/foveated_run.c"};
+                                        "codegen/templates/foveated_run.c", "runtime/kernels/quantize_ref.c"};
   for (size_t i = 0; !st && i < sizeof runtime / sizeof runtime[0]; i++) st = fv_emit_copy_embedded(dir, runtime[i], err);
   return st;
 }
