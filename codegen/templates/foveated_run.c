@@ -132,7 +132,7 @@ static int foveated_init(foveated *f, const fv_fovea_plan *plan) {
     const int s = plan->state_scale[j];
     const fv_fovea_state *ws = &plan->window.states[j];
     if (!(f->state[j] = alloc_floats((size_t)ws->channels * (plan->pad_h / s) * (plan->pad_w / s), "the state"))) return 1;
-    const fv_fovea_path *paths[1 + FV_FOVEA_MAX_RINGS] = {&plan->window, &plan->ring[0]};
+    const fv_fovea_path *paths[2] = {&plan->window, &plan->ring[0]};  /* the refresh reads ring 1's */
     for (int k = 0; k < (plan->rings.num_rings ? 2 : 1); k++) {
       const size_t n = (size_t)paths[k]->states[j].channels * paths[k]->states[j].h * paths[k]->states[j].w;
       state_most = n > state_most ? n : state_most;
