@@ -296,7 +296,7 @@ static fv_status run_one_frame(void *user, const char *path, size_t index, int n
   char copy[4096], file[4096 + 256];
   snprintf(copy, sizeof copy, "%s", path);
   snprintf(file, sizeof file, "%s/%s", r->out_dir, basename(copy));
-  if (!st) st = fv_host_model_write_frame(r->m, file, err);
+  if (!st) st = fv_host_model_write_frame(r->m, file, img, err);
   if (st) {
     fv_progress_clear(&r->progress);
     return st;

@@ -356,7 +356,47 @@ fv_status fv_host_model_bind_any(fv_host_model *m, const char *path, const fv_ex
   return fv_host_model_bind_frame(m, path, img, err);
 }
 
-fv_status fv_host_model_write_frame(fv_host_model *m, const char *path, fv_error *err) {
+enum { MAX_OUT_ATTRS = 128 };
+
+/* The output frame's header when the metadata has fovea.output_attrs (a comma
+ * list of metadata keys with numeric values): the input frame's fovea.* float
+ * attributes, then the listed keys with their values, which take precedence.
+ * Without it the header is empty. */
+static fv_status output_attrs(const fv_host_model *m, const fv_exr_image *src, fv_exr_write_options *opt,
+                              const char **names, double *values, char (*keys)[128], fv_error *err) {
+  const char *list = fv_graph_meta(&m->graph, "fovea.output_attrs");
+  if (!list) return FV_OK;
+  int n = 0, own = 0;
+  for (const char *p = list; *p; own++) {
+    const char *comma = strchr(p, ',');
+    size_t len = comma ? (size_t)(comma - p) : strlen(p);
+    const char *v = NULL;
+    char *end = NULL;
+    if (len == 0 || len >= sizeof keys[0] || own == MAX_OUT_ATTRS / 2)
+      return fv_fail(err, FV_ERR_FORMAT, "%s: metadata fovea.output_attrs: bad key list \"%s\"", m->graph.path, list);
+    memcpy(keys[own], p, len);
+    keys[own][len] = 0;
+    if (!(v = fv_graph_meta(&m->graph, keys[own])) || (values[own] = strtod(v, &end), end == v || *end))
+      return fv_fail(err, FV_ERR_FORMAT, "%s: metadata %s (listed in fovea.output_attrs) is not a number", m->graph.path, keys[own]);
+    names[own] = keys[own];
+    p += len + (comma ? 1 : 0);
+  }
+  n = own;
+  for (int i = 0; src && i < src->num_float_attrs && n < MAX_OUT_ATTRS; i++) {
+    const char *nm = src->float_attr_names[i];
+    int listed = 0;
+    for (int k = 0; k < own && !listed; k++) listed = !strcmp(nm, names[k]);
+    if (listed || strncmp(nm, "fovea.", 6)) continue;
+    names[n] = nm;
+    values[n++] = src->float_attr_values[i];
+  }
+  opt->num_float_attrs = n;
+  opt->float_attr_names = names;
+  opt->float_attr_values = values;
+  return FV_OK;
+}
+
+fv_status fv_host_model_write_frame(fv_host_model *m, const char *path, const fv_exr_image *src, fv_error *err) {
   const char *names[64];
   const float *planes[64];
   fv_array arrays[32] = {0};
@@ -384,7 +424,12 @@ fv_status fv_host_model_write_frame(fv_host_model *m, const char *path, fv_error
     }
   }
   if (!st && !n) st = fv_fail(err, FV_ERR_ARG, "%s: no output is bound to EXR layers", m->graph.path);
-  if (!st) st = fv_exr_write(path, width, height, n, names, planes, NULL, err);
+  const char *attr_names[MAX_OUT_ATTRS];
+  double attr_values[MAX_OUT_ATTRS];
+  char attr_keys[MAX_OUT_ATTRS / 2][128];
+  fv_exr_write_options opt = {0};
+  if (!st) st = output_attrs(m, src, &opt, attr_names, attr_values, attr_keys, err);
+  if (!st) st = fv_exr_write(path, width, height, n, names, planes, &opt, err);
   for (int i = 0; i < num_arrays; i++) fv_array_free(&arrays[i]);
   return st;
 }

@@ -87,8 +87,10 @@ fv_status fv_host_model_bind_npy_frame(fv_host_model *m, const char *dir, const 
 /* Either kind of frame (img NULL: an .npy directory), preparing on the first. */
 fv_status fv_host_model_bind_any(fv_host_model *m, const char *path, const fv_exr_image *img, const fv_run_precision *p,
                                  fv_error *err);
-/* Writes bound outputs as the channels of one EXR file. */
-fv_status fv_host_model_write_frame(fv_host_model *m, const char *path, fv_error *err);
+/* Writes bound outputs as the channels of one EXR file.  With metadata
+ * fovea.output_attrs its header is src's fovea.* float attributes (src, the
+ * input frame, may be NULL) and the listed metadata values; else none. */
+fv_status fv_host_model_write_frame(fv_host_model *m, const char *path, const fv_exr_image *src, fv_error *err);
 /* The model's size multiple per axis ([0] height, [1] width; 1: none) and so its
  * minimum frame: that of the inputs' dims ("height/16", fv_graph_size_multiple)
  * and, where pooling inside needs more than they say (a U-Net), the smallest
