@@ -10,7 +10,8 @@
 # (e.g. a `git archive main` extract, built, and this worktree).  Each fovea
 # runs from its own root, so it reads its own boards/.  int8 needs a
 # calibration: every model is calibrated by both builds on the fixtures
-# (tests/data: denoise seq_09001, the focus views for deepfocus), the two .fvq
+# (tests/data: denoise seq_09001, the focus views for deepfocus, the focal
+# stack for multifocal; a model only the new tree has is skipped), the two .fvq
 # must be identical, and both compiles use the base's.
 #
 # Strict (default): every generated file must be byte-identical.  With
@@ -55,8 +56,10 @@ copies_verbatim() {
 
 fail=0 n=0
 for m in $models; do
+  if [ ! -f "$base/models/$m.onnx" ]; then echo "new   $m: not in the base tree, nothing to compare"; continue; fi
   case $m in
   deepfocus) frames="$new/tests/data/focus/view_0910*_f*.exr" ;;
+  multifocal) frames="$new/tests/data/display/stack_09201_f*.exr" ;;
   *) frames="$new/tests/data/denoise/seq_09001/*.exr" ;;
   esac
   for side in base new; do

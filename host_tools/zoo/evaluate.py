@@ -130,6 +130,8 @@ def main():
     for name in a.models:
         family = Z.ZOO[name][0]
         pt = os.path.join(Z.MODELS_DIR, name + ".pt")
+        if family == "multifocal":  # scored through the eye: train.evaluate_multifocal, docs/zoo.md
+            continue
         if not os.path.exists(pt):
             continue
         model = Z.load_zoo(name)

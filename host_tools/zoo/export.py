@@ -44,6 +44,27 @@ DEEPFOCUS_BINDS = {
     "color_out": "color.R,color.G,color.B",
 }
 
+MULTIFOCAL_BINDS = {
+    "color": "color.R,color.G,color.B",
+    "depth": "depth.Z",
+    "aperture": "@fovea.aperture_radius",
+    "focal_px": "@fovea.focal_px",
+}
+
+
+def plane_meta(model):
+    """The plane file's header (docs/frame-format.md), recorded in the model's
+    metadata; fovea.output_attrs makes `fovea run` write it into each output
+    frame with the input frame's fovea.* attributes (docs/model-format.md)."""
+    m = model.num_planes
+    meta = {"fovea.bind.planes": ",".join(f"plane{k}.{c}" for k in range(m) for c in "RGB"),
+            "fovea.plane_count": str(m)}
+    for k, (dist, dia) in enumerate(zip(model.distances, model.diopters)):
+        meta[f"fovea.plane_distance_{k}"] = repr(dist)
+        meta[f"fovea.plane_diopter_{k}"] = repr(dia)
+    meta["fovea.output_attrs"] = ",".join(k for k in meta if k != "fovea.bind.planes")
+    return meta
+
 
 def hw_axes(k):
     if k == 1:
@@ -60,6 +81,15 @@ def io_spec(model):
         meta = {f"fovea.bind.{k}": v for k, v in DEEPFOCUS_BINDS.items()}
         meta["fovea.size_multiple"] = "2"
         meta["fovea.family"] = "deepfocus"
+        return ins, outs, dyn, meta
+    if isinstance(model, Z.Multifocal):
+        ins = ["color", "depth", "aperture", "focal_px"]
+        outs = ["planes"]
+        dyn = {"color": hw_axes(1), "depth": hw_axes(1), "planes": hw_axes(1)}
+        meta = {f"fovea.bind.{k}": v for k, v in MULTIFOCAL_BINDS.items()}
+        meta.update(plane_meta(model))
+        meta["fovea.size_multiple"] = "2"
+        meta["fovea.family"] = "multifocal"
         return ins, outs, dyn, meta
     ins = ["color", "albedo", "normal", "depth", "roughness"]
     outs = ["color_out"]

@@ -4,6 +4,7 @@ Families
   rdae      recurrent denoising autoencoder (Chaitanya et al. 2017)
   unet      the same U-Net without recurrence (comparison baseline)
   deepfocus varifocal defocus network (Xiao et al. 2018)
+  multifocal multifocal-display decomposition (DeepFocus' multifocal model)
 
 Every module takes the *raw* frame tensors named after the EXR layers of the
 frame format and does all pre/post-processing in the graph, so the exported
@@ -12,10 +13,11 @@ ONNX file is self-contained (see docs/model-format.md and docs/zoo.md):
   denoisers:  forward(color, albedo, normal, depth, roughness, *states)
                   -> (color_out, *new_states)
   deepfocus:  forward(color, depth, focus, aperture, focal_px) -> color_out
+  multifocal: forward(color, depth, aperture, focal_px) -> planes (M*3 channels)
 
 Only ONNX ops the Fovea importer supports are emitted (Conv, LeakyRelu, Elu,
 Relu, MaxPool, Resize nearest, Concat, Add, Sub, Mul, Div, Log, Exp, Max,
-Clip, SpaceToDepth, DepthToSpace, Constant).  export.py checks that.
+Clip, Tanh, SpaceToDepth, DepthToSpace, Constant).  export.py checks that.
 
 load_zoo(name) rebuilds the exact exported module from models/<name>.pt.
 """
@@ -36,6 +38,7 @@ ZOO = {
     "rdae32": ("rdae", dict(base=32, levels=4, recurrent=True, residual=True)),
     "unet16": ("unet", dict(base=16, levels=4, recurrent=False, residual=True)),
     "deepfocus": ("deepfocus", dict(width=32, depth=8, gated=True, radii=(1, 2, 3, 5, 8))),
+    "multifocal": ("multifocal", dict(width=32, depth=8, diopters=(0.2, 0.8, 1.4, 2.0))),
 }
 
 ALBEDO_EPS = 0.01   # demodulation: irradiance = color / (min(albedo, 1) + eps)
@@ -362,6 +365,87 @@ class DeepFocus(nn.Module):
         return torch.relu(color + y)
 
 
+# --- Multifocal ------------------------------------------------------------------
+
+class Multifocal(nn.Module):
+    """Multifocal decomposition (DeepFocus' multifocal model, at CPU scale):
+    RGB-D -> M display planes at fixed diopters (0.2/0.8/1.4/2.0 D, plane 0
+    the farthest), whose sum an eye sees focused at any accommodation
+    (host_tools/zoo/retinal.py, `fovea retinal`).
+
+    Inputs: color, depth, and the optics that set how far planes blur
+    against each other: aperture (the pupil radius, m) and focal_px (the
+    frame's focal length in pixels).  The eye's accommodation is not an input:
+    one decomposition serves every accommodation.
+
+    In graph: diopter D = 1/max(depth, 0.05); the linear depth blend
+    (`fovea baseline multifocal-linear`, Akeley 2004) as tent weights
+      w_k = clip(1 - max((D_k - Dc)/(D_k - D_{k-1}), (Dc - D_k)/(D_{k+1} - D_k)), 0, 1),
+    Dc = clip(D, D_0, D_{M-1}) (a missing neighbour's term left out);
+    x = concat(log1p(color), 0.25*D, 0.25*aperture*focal_px, w_0..w_{M-1})
+    -> SpaceToDepth(2) -> conv3x3+ELU (width) -> depth-2 inner conv3x3+ELU
+    layers, a residual add every second -> conv3x3 to 4*3M -> DepthToSpace(2)
+    -> y (3M channels), and
+      plane_k = relu(w_k * color + tanh(y_k) * color).
+    The last conv starts at zero, so the untrained model is the linear blend;
+    tanh bounds the change per plane to +-1 times the input colour."""
+
+    MIN_DEPTH = MIN_DEPTH
+
+    def __init__(self, width=32, depth=8, diopters=(0.2, 0.8, 1.4, 2.0)):
+        super().__init__()
+        self.width, self.depth = width, depth
+        self.diopters = tuple(float(d) for d in diopters)
+        if any(b <= a for a, b in zip(self.diopters, self.diopters[1:])) or self.diopters[0] <= 0:
+            raise ValueError(f"plane diopters {self.diopters} must be positive and increasing")
+        m = self.num_planes
+        self.inp = conv3((5 + m) * 4, width)
+        self.body = nn.ModuleList([conv3(width, width) for _ in range(depth - 2)])
+        self.outc = conv3(width, 3 * m * 4)
+        nn.init.zeros_(self.outc.weight)
+        nn.init.zeros_(self.outc.bias)
+
+    @property
+    def num_planes(self):
+        return len(self.diopters)
+
+    @property
+    def distances(self):
+        return [1.0 / d for d in self.diopters]
+
+    def blend_weights(self, diop):
+        """[N, M, H, W] linear-blending weights of the planes."""
+        dia, m = self.diopters, self.num_planes
+        dc = torch.clamp(diop, dia[0], dia[-1])
+        ws = []
+        for k in range(m):
+            terms = []
+            if k > 0:
+                terms.append((dc - dia[k]) * (-1.0 / (dia[k] - dia[k - 1])))
+            if k < m - 1:
+                terms.append((dc - dia[k]) * (1.0 / (dia[k + 1] - dia[k])))
+            far = terms[0] if len(terms) == 1 else torch.maximum(terms[0], terms[1])
+            ws.append(torch.clamp(1.0 - far, 0.0, 1.0) if terms else diop * 0.0 + 1.0)
+        return torch.cat(ws, dim=1)
+
+    def forward(self, color, depth, aperture, focal_px):
+        diop = recip(torch.clamp(depth, min=self.MIN_DEPTH))
+        w = self.blend_weights(diop)
+        blur = diop * 0.0 + aperture * (focal_px * 0.25)   # blur px per 4 D, as a map
+        x = torch.cat([torch.log(torch.relu(color) + 1.0), diop * 0.25, blur, w], dim=1)
+        x = F.elu(self.inp(_S2D.apply(x, 2)))
+        skip = x
+        for k, conv in enumerate(self.body):
+            x = F.elu(conv(x))
+            if k % 2 == 1:
+                x = x + skip
+                skip = x
+        y = torch.tanh(_D2S.apply(self.outc(x), 2))
+        planes = [torch.relu(w[:, k:k + 1] * color + y[:, 3 * k:3 * k + 3] * color)
+                  for k in range(self.num_planes)]
+        return torch.cat(planes, dim=1)
+
+
 # --- construction / loading ---------------------------------------------------
 
 def build(family, **kw):
@@ -369,6 +453,8 @@ def build(family, **kw):
         return DenoiseUNet(**kw)
     if family == "deepfocus":
         return DeepFocus(**kw)
+    if family == "multifocal":
+        return Multifocal(**kw)
     raise ValueError(f"unknown family {family!r}")
 
 
@@ -430,6 +516,9 @@ def example_inputs(model, h, w, seed=0):
         return (r(1, 3, h, w), 0.5 + 5 * r(1, 1, h, w),
                 torch.full((1, 1, 1, 1), 1.5), torch.full((1, 1, 1, 1), 0.02),
                 torch.full((1, 1, 1, 1), ZOO_FOCAL_PX * w / 128))
+    if isinstance(model, Multifocal):   # depths over the planes' 0.5-5 m and beyond
+        return (r(1, 3, h, w) * 2, 0.3 + 8 * r(1, 1, h, w),
+                torch.full((1, 1, 1, 1), 0.02), torch.full((1, 1, 1, 1), 181.5 * w / 64))
     normal = r(1, 3, h, w) * 2 - 1
     ins = [r(1, 3, h, w) * 4, r(1, 3, h, w), normal, 1 + 10 * r(1, 1, h, w), r(1, 1, h, w)]
     ins += [0.1 * r(*s) for s in model.state_shapes(h, w)]

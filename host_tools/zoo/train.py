@@ -17,10 +17,30 @@ L1 + 0.5 * L1 of x/y gradients in log1p space, leaving out an 8 px band along
 crop edges that lie inside the frame (the blur there depends on pixels outside
 the crop); real frame borders stay in the loss.
 
+Multifocal (models.Multifocal), supervised through the retinal model
+(retinal.py, the arithmetic of `fovea retinal`) against focal stacks
+(data/stack_train/stack_<seed>_f<kk>.exr, docs/dataset.md): per item a random
+crop of one stack (--crop, even offsets, flips/transposes, exposure jitter)
+and --accommodations of its K references at random; the M planes the model
+makes are blurred and summed as an eye focused at each of those distances
+sees them, and the loss is focus_loss of that retinal image against the
+thin-lens reference, masked as for DeepFocus but with a band as wide as the
+largest blur on the crop (at least 8 px).  Validation: the mean tone-mapped
+PSNR of the retinal image over every accommodation of every stack, beside the
+linear depth blend's (`fovea baseline multifocal-linear`).
+
 Adam (lr 1e-3 -> cosine to 5e-5, betas 0.9/0.99), time-budgeted: it trains for
 --minutes of wall time, then saves models/<name>.pt and exports
 models/<name>.onnx (export.py, with the onnx_ref check).  The log goes to
 stdout; pass --log to also write a JSON history.
+
+Checkpoints: every --ckpt-minutes (and at the end) the model, the optimizer,
+the step, the elapsed training time, the samplers' random state and the
+history go to --checkpoint (default data/checkpoints/<name>.ckpt), written
+atomically, and the --log history with it.  --resume continues from that
+checkpoint when it exists: the same schedule over the same total --minutes,
+counting the time already trained; without one it starts from the weights in
+models/<name>.pt with a fresh optimizer.
 """
 import argparse
 import json
@@ -39,6 +59,7 @@ sys.path.insert(0, HERE)
 import data as D  # noqa: E402
 import export as E  # noqa: E402
 import models as Z  # noqa: E402
+import retinal as R  # noqa: E402
 sys.path.insert(0, os.path.dirname(HERE))
 from progress import Progress  # noqa: E402  host_tools/progress.py: a bar on a terminal only
 
@@ -239,6 +260,133 @@ def evaluate_focus(model, views):
     return dict(psnr=float(np.mean(ps)), rmse=float(np.mean(rs)), psnr_input=float(np.mean(ps_in)))
 
 
+# --- Multifocal data -----------------------------------------------------------------
+
+def stack_band(stack, diopters, band_min=8):
+    """Pixels a blur on this stack reaches: the largest retinal radius of any
+    plane (at `diopters`) at any of the stack's accommodations, at least band_min."""
+    worst = max(abs(float(d) - p) for d in stack["diopter"] for p in (min(diopters), max(diopters)))
+    return max(band_min, int(math.ceil(stack["aperture"] * stack["focal_px"] * worst)) + 1)
+
+
+class StackSampler:
+    """Random crops of focal stacks, with `accommodations` of the K references."""
+
+    def __init__(self, stacks, diopters, crop=64, accommodations=4, seed=0):
+        self.stacks, self.diopters, self.crop, self.acc = stacks, diopters, crop, accommodations
+        self.rng = random.Random(seed)
+
+    def one(self):
+        r = self.rng
+        s = self.stacks[r.randrange(len(self.stacks))]
+        _, H, W = s["color"].shape
+        c = min(self.crop, H, W) // 2 * 2
+        y, x = 2 * r.randrange((H - c) // 2 + 1), 2 * r.randrange((W - c) // 2 + 1)
+        pick = sorted(r.sample(range(len(s["focus_m"])), min(self.acc, len(s["focus_m"]))))
+        out = {"color": s["color"][:, y:y + c, x:x + c], "depth": s["depth"][:, y:y + c, x:x + c],
+               "reference": s["reference"][pick, :, y:y + c, x:x + c]}
+        mask = np.ones((1, c, c), np.float32)
+        m = min(stack_band(s, self.diopters), c // 4)
+        if y > 0:
+            mask[:, :m] = 0
+        if y + c < H:
+            mask[:, -m:] = 0
+        if x > 0:
+            mask[:, :, :m] = 0
+        if x + c < W:
+            mask[:, :, -m:] = 0
+        out["mask"] = mask
+        if r.random() < 0.5:
+            out = {k: a[..., ::-1] for k, a in out.items()}
+        if r.random() < 0.5:
+            out = {k: a[..., ::-1, :] for k, a in out.items()}
+        if r.random() < 0.5:
+            out = {k: np.swapaxes(a, -1, -2) for k, a in out.items()}
+        e = math.exp(r.uniform(-0.7, 0.7)) if r.random() < 0.3 else 1.0
+        out = {k: np.ascontiguousarray(a) for k, a in out.items()}
+        out["color"] = out["color"] * e
+        out["reference"] = out["reference"] * e
+        out["focus"] = np.asarray(s["focus_m"])[pick].astype(np.float32)
+        out["aperture"] = np.full((1, 1, 1), s["aperture"], np.float32)
+        out["focal_px"] = np.full((1, 1, 1), s["focal_px"], np.float32)
+        return out
+
+    def batch(self, n):
+        items = [self.one() for _ in range(n)]
+        return {k: torch.from_numpy(np.stack([it[k] for it in items], 0)) for k in items[0]}
+
+
+def retinal_stack(planes, model, focus, aperture, focal_px):
+    """planes [N, 3M, H, W]; focus [N, J] m -> retinal images [N, J, 3, H, W]."""
+    n, _, h, w = planes.shape
+    p = planes.view(n, model.num_planes, 3, h, w)
+    return torch.stack([torch.stack([R.retinal_image(p[i], model.distances, float(f), float(aperture[i]),
+                                                     float(focal_px[i])) for f in focus[i]], 0)
+                        for i in range(n)], 0)
+
+
+def multifocal_loss(model, b, space="log"):
+    planes = model(b["color"], b["depth"], b["aperture"], b["focal_px"])
+    ret = retinal_stack(planes, model, b["focus"], b["aperture"].flatten(), b["focal_px"].flatten())
+    n, j = ret.shape[:2]
+    mask = b["mask"][:, None].expand(n, j, *b["mask"].shape[1:]).reshape(n * j, 1, *b["mask"].shape[2:])
+    return focus_loss(ret.reshape(n * j, *ret.shape[2:]), b["reference"].reshape(n * j, *ret.shape[2:]),
+                      mask, space)
+
+
+def evaluate_multifocal(model, stacks):
+    """Mean tone-mapped PSNR of the retinal image over all accommodations of
+    all stacks: the model's, the linear depth blend's and the input's."""
+    import metrics as M
+    ps, ps_lin, ps_in = [], [], []
+    model.eval()
+    with torch.no_grad():
+        for s in stacks:
+            t = lambda a: torch.from_numpy(np.asarray(a, np.float32))[None]
+            one = torch.full((1, 1, 1, 1), 1.0)
+            planes = model(t(s["color"]), t(s["depth"]), one * s["aperture"], one * s["focal_px"])[0]
+            lin = R.linear_depth_blend(t(s["color"]), t(s["depth"]), model.diopters)[0]
+            planes = planes.view(model.num_planes, 3, *planes.shape[-2:])
+            for f, ref in zip(s["focus_m"], s["reference"]):
+                ret = R.retinal_image(planes, model.distances, float(f), s["aperture"], s["focal_px"])
+                ret_lin = R.retinal_image(lin, model.distances, float(f), s["aperture"], s["focal_px"])
+                ps.append(M.psnr(ret.numpy(), ref))
+                ps_lin.append(M.psnr(ret_lin.numpy(), ref))
+                ps_in.append(M.psnr(s["color"], ref))
+    model.train()
+    return dict(psnr=float(np.mean(ps)), psnr_linear_blend=float(np.mean(ps_lin)),
+                psnr_input=float(np.mean(ps_in)))
+
+
+# --- checkpoints ------------------------------------------------------------------------
+
+def save_checkpoint(path, model, opt, sampler, step, elapsed, hist, ema):
+    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+    blob = dict(model=model.state_dict(), opt=opt.state_dict(), step=step, elapsed=elapsed, hist=hist,
+                ema=ema, sampler_rng=sampler.rng.getstate(), torch_rng=torch.get_rng_state())
+    tmp = path + ".tmp"
+    torch.save(blob, tmp)
+    os.replace(tmp, path)
+
+
+def load_checkpoint(path, model, opt, sampler):
+    blob = torch.load(path, map_location="cpu")
+    model.load_state_dict(blob["model"])
+    opt.load_state_dict(blob["opt"])
+    sampler.rng.setstate(blob["sampler_rng"])
+    torch.set_rng_state(blob["torch_rng"])
+    return blob["step"], blob["elapsed"], blob["hist"], blob["ema"]
+
+
+def write_log(path, name, args, hist):
+    if not path:
+        return
+    tmp = path + ".tmp"
+    with open(tmp, "w") as f:
+        json.dump(dict(name=name, args=vars(args), history=hist), f, indent=1)
+    os.replace(tmp, path)
+
+
 # --- main ------------------------------------------------------------------------------
 
 def main():
@@ -249,26 +397,40 @@ def main():
     ap.add_argument("--minutes", type=float, default=10)
     ap.add_argument("--batch", type=int, default=None)
     ap.add_argument("--crop", type=int, default=64)
+    ap.add_argument("--accommodations", type=int, default=4,
+                    help="multifocal: references of each stack per item")
     ap.add_argument("--lr", type=float, default=1e-3)
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--warmup", type=int, default=0, help="linear lr warm-up steps")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--loss-space", choices=["log", "tm"], default="log",
-                    help="DeepFocus: the loss in log1p or in the metrics' tone-mapped space")
+                    help="DeepFocus, multifocal: the loss in log1p or in the metrics' tone-mapped space")
     ap.add_argument("--max-seqs", type=int, default=0)
     ap.add_argument("--log", default=None)
     ap.add_argument("--no-export", action="store_true")
-    ap.add_argument("--resume", action="store_true", help="start from models/<name>.pt")
+    ap.add_argument("--resume", action="store_true",
+                    help="continue from --checkpoint if it exists, else start from models/<name>.pt")
+    ap.add_argument("--checkpoint", default=None, help="default data/checkpoints/<name>.ckpt")
+    ap.add_argument("--ckpt-minutes", type=float, default=2.0)
     ap.add_argument("--out-dir", default=Z.MODELS_DIR, help="where <name>.pt/.onnx go")
+    ap.add_argument("--note", default="", help="appended to the .pt's `trained` field (e.g. 'smoke model')")
     a = ap.parse_args()
     torch.set_num_threads(a.threads)
     torch.manual_seed(a.seed)
     family, _ = Z.ZOO[a.name]
-    focus = family == "deepfocus"
-    droot = a.data or os.path.join(D.ROOT, "data", "focus_train" if focus else "train")
-    vroot = a.val or os.path.join(D.ROOT, "tests", "data", "focus" if focus else "denoise")
+    focus, multifocal = family == "deepfocus", family == "multifocal"
+    sub = {"deepfocus": ("focus_train", "focus"), "multifocal": ("stack_train", "display")}.get(family,
+                                                                                             ("train", "denoise"))
+    droot = a.data or os.path.join(D.ROOT, "data", sub[0])
+    vroot = a.val or os.path.join(D.ROOT, "tests", "data", sub[1])
+    ckpt = a.checkpoint or os.path.join(D.ROOT, "data", "checkpoints", a.name + ".ckpt")
     t_load = time.time()
-    if focus:
+    if multifocal:
+        train = [D.load_focal_stack(p) for p in D.list_focal_stacks(droot)]
+        val = [D.load_focal_stack(p) for p in D.list_focal_stacks(vroot)]
+        sampler = StackSampler(train, Z.build_zoo(a.name).diopters, a.crop, a.accommodations, a.seed)
+        batch = a.batch or 4
+    elif focus:
         train = [D.load_focus_view(p) for p in D.list_focus_views(droot)]
         val = [D.load_focus_view(p) for p in D.list_focus_views(vroot)]
         sampler = FocusSampler(train, a.crop, a.seed)
@@ -286,15 +448,19 @@ def main():
     print(f"[train] {a.name}: {len(train)} training items from {droot}, {len(val)} validation from "
           f"{vroot} (loaded in {time.time() - t_load:.1f}s)", flush=True)
 
-    model = Z.load_zoo(a.name) if a.resume else Z.build_zoo(a.name)
+    resumed = a.resume and os.path.exists(ckpt)
+    model = Z.load_zoo(a.name) if a.resume and not resumed else Z.build_zoo(a.name)
     model.train()
     opt = torch.optim.Adam(model.parameters(), lr=a.lr, betas=(0.9, 0.99))
+    hist, step, ema, done = [], 0, None, 0.0
+    if resumed:
+        step, done, hist, ema = load_checkpoint(ckpt, model, opt, sampler)
+        print(f"[train] {a.name}: resumed from {ckpt} at step {step}, {done:.0f}s trained", flush=True)
     budget = a.minutes * 60.0
-    t0 = time.time()
-    hist, step, ema = [], 0, None
-    next_eval = 0.0
-    evaluate = evaluate_focus if focus else evaluate_denoiser
-    best = None
+    t0 = time.time() - done                    # the schedule counts the time already trained
+    next_eval = 0.0 if not hist else hist[-1]["t"] + max(60.0, budget / 8)
+    next_ckpt = done + a.ckpt_minutes * 60.0
+    evaluate = evaluate_multifocal if multifocal else evaluate_focus if focus else evaluate_denoiser
     bar = Progress(f"[train] {a.name}", budget, "steps")
     while True:
         el = time.time() - t0
@@ -306,7 +472,9 @@ def main():
         for g in opt.param_groups:
             g["lr"] = lr
         b = sampler.batch(batch)
-        if focus:
+        if multifocal:
+            loss, parts = multifocal_loss(model, b, a.loss_space)
+        elif focus:
             out = model(b["color"], b["depth"], b["focus"], b["aperture"], b["focal_px"])
             loss, parts = focus_loss(out, b["reference"], b["mask"], a.loss_space)
         else:
@@ -330,19 +498,22 @@ def main():
             bar.clear()
             print(f"[eval] {a.name} {json.dumps(ev)}", flush=True)
             next_eval = el + max(60.0, budget / 8)
+        if el >= next_ckpt:
+            save_checkpoint(ckpt, model, opt, sampler, step, el, hist, ema)
+            write_log(a.log, a.name, a, hist)
+            next_ckpt = el + a.ckpt_minutes * 60.0
     bar.clear()
     ev = evaluate(model, val) if val else {}
     ev.update(step=step, t=round(time.time() - t0, 1), loss=ema)
     hist.append(ev)
     print(f"[eval] {a.name} final {json.dumps(ev)}", flush=True)
+    save_checkpoint(ckpt, model, opt, sampler, step, min(time.time() - t0, budget), hist, ema)
     info = dict(trained=f"{step} steps, {a.minutes} min, batch {batch}, crop {a.crop}, "
-                        f"{len(train)} items from {os.path.relpath(droot, D.ROOT)}",
+                        f"{len(train)} items from {os.path.relpath(droot, D.ROOT)}" + (f"; {a.note}" if a.note else ""),
                 history=hist)
     pt = os.path.join(a.out_dir, a.name + ".pt")
     Z.save_zoo(a.name, model.eval(), path=pt, extra=info)
-    if a.log:
-        with open(a.log, "w") as f:
-            json.dump(dict(name=a.name, args=vars(a), history=hist), f, indent=1)
+    write_log(a.log, a.name, a, hist)
     if not a.no_export:
         path = os.path.join(a.out_dir, a.name + ".onnx")
         m = Z.load_zoo(a.name, pt)

@@ -24,6 +24,7 @@ torch.set_num_threads(1)
 SANITIZE = "--sanitize" in sys.argv
 DENOISE = os.path.join(ROOT, "tests", "data", "denoise", "seq_09001")
 FOCUS = os.path.join(ROOT, "tests", "data", "focus")
+DISPLAY = os.path.join(ROOT, "tests", "data", "display")
 QEMU = {
     "a76": ("aarch64-linux-gnu-", "qemu-aarch64 -cpu cortex-a76 -L /usr/aarch64-linux-gnu"),
     "a53": ("aarch64-linux-gnu-", "qemu-aarch64 -cpu cortex-a53 -L /usr/aarch64-linux-gnu"),
@@ -50,7 +51,9 @@ def read_exr(path):
 def zoo_frames(name, tmp, h=48, w=64, count=3):
     """Frames as directories of <input>.npy, cropped from the fixtures."""
     out = []
-    if name.startswith("deepfocus"):
+    if name.startswith("multifocal"):
+        files = sorted(glob.glob(os.path.join(DISPLAY, "stack_*_f*.exr")))[:count]
+    elif name.startswith("deepfocus"):
         files = sorted(glob.glob(os.path.join(FOCUS, "*.exr")))[:count]
     else:
         files = sorted(glob.glob(os.path.join(DENOISE, "*.exr")))[:count]
@@ -59,7 +62,14 @@ def zoo_frames(name, tmp, h=48, w=64, count=3):
         crop = lambda names: np.stack([ch[n][16:16 + h, 24:24 + w] for n in names])[None].astype(np.float32)
         d = os.path.join(tmp, f"frame{i:02d}")
         os.makedirs(d)
-        if name.startswith("deepfocus"):
+        if name.startswith("multifocal"):  # the 64x64 stack, mirrored out where h x w is larger
+            grow = lambda a: np.pad(a, ((0, max(0, h - a.shape[0])), (0, max(0, w - a.shape[1]))), "symmetric")
+            crop = lambda names: np.stack([grow(ch[n])[:h, :w] for n in names])[None].astype(np.float32)
+            np.save(os.path.join(d, "color.npy"), crop(["color.R", "color.G", "color.B"]))
+            np.save(os.path.join(d, "depth.npy"), crop(["depth.Z"]))
+            np.save(os.path.join(d, "aperture.npy"), np.full((1, 1, 1, 1), attrs["fovea.aperture_radius"], np.float32))
+            np.save(os.path.join(d, "focal_px.npy"), np.full((1, 1, 1, 1), attrs["fovea.focal_px"], np.float32))
+        elif name.startswith("deepfocus"):
             np.save(os.path.join(d, "color.npy"), crop(["color.R", "color.G", "color.B"]))
             np.save(os.path.join(d, "depth.npy"), crop(["depth.Z"]))
             np.save(os.path.join(d, "focus.npy"), np.full((1, 1, 1, 1), attrs["fovea.focus_distance"], np.float32))
