@@ -13,4 +13,8 @@ $T rdae16 --minutes 12 --log "$LOG/rdae16.json" > "$LOG/rdae16.log" 2>&1
 $T unet16 --minutes 10 --log "$LOG/unet16.json" > "$LOG/unet16.log" 2>&1
 $T rdae32 --minutes 14 --crop 48 --log "$LOG/rdae32.json" > "$LOG/rdae32.log" 2>&1
 $T deepfocus --minutes 25 --crop 128 --batch 4 --lr 5e-4 --warmup 200 --loss-space tm --log "$LOG/deepfocus.json" > "$LOG/deepfocus.log" 2>&1
+# the multifocal smoke model: the committed fixture stack only (docs/zoo.md)
+$T multifocal --data tests/data/display --minutes 3 --batch 2 \
+  --note "smoke model: trained on the committed fixture stack 09201 only, to prove the loop; no quality claim" \
+  --log "$LOG/multifocal.json" > "$LOG/multifocal.log" 2>&1
 nice -n 10 /usr/bin/python3 host_tools/zoo/evaluate.py --json models/eval.json
