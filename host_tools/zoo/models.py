@@ -233,6 +233,19 @@ class _D2S(torch.autograd.Function):
         return g.op("DepthToSpace", x, blocksize_i=r, mode_s="DCR")
 
 
+def interleaved_body(x, inp, body, outc):
+    """DeepFocus' net: SpaceToDepth(2), conv inp + ELU, the body's conv + ELU
+    layers with a residual add after every second, conv outc, DepthToSpace(2)."""
+    x = F.elu(inp(_S2D.apply(x, 2)))
+    skip = x
+    for k, conv in enumerate(body):
+        x = F.elu(conv(x))
+        if k % 2 == 1:
+            x = x + skip
+            skip = x
+    return _D2S.apply(outc(x), 2)
+
+
 # CoC map: coc = COC_SCALE * aperture_radius[m] * |1/depth - 1/focus| [1/m]
 # * focal_px / ZOO_FOCAL_PX, where focal_px = width * focal_length_mm /
 # sensor_width_mm is the frame's own focal length in pixels (the graph input
@@ -341,14 +354,7 @@ class DeepFocus(nn.Module):
         if self.gated:
             reach, gate = self.reach_gate(coc)
             x = torch.cat([x, reach * 0.25], dim=1)
-        x = F.elu(self.inp(_S2D.apply(x, 2)))
-        skip = x
-        for k, conv in enumerate(self.body):
-            x = F.elu(conv(x))
-            if k % 2 == 1:
-                x = x + skip
-                skip = x
-        y = _D2S.apply(self.outc(x), 2)
+        y = interleaved_body(x, self.inp, self.body, self.outc)
         if self.radii:
             one = depth * 0.0 + 1.0
             diffs = []
@@ -433,14 +439,7 @@ class Multifocal(nn.Module):
         w = self.blend_weights(diop)
         blur = diop * 0.0 + aperture * (focal_px * 0.25)   # blur px per 4 D, as a map
         x = torch.cat([torch.log(torch.relu(color) + 1.0), diop * 0.25, blur, w], dim=1)
-        x = F.elu(self.inp(_S2D.apply(x, 2)))
-        skip = x
-        for k, conv in enumerate(self.body):
-            x = F.elu(conv(x))
-            if k % 2 == 1:
-                x = x + skip
-                skip = x
-        y = torch.tanh(_D2S.apply(self.outc(x), 2))
+        y = torch.tanh(interleaved_body(x, self.inp, self.body, self.outc))
         planes = [torch.relu(w[:, k:k + 1] * color + y[:, 3 * k:3 * k + 3] * color)
                   for k in range(self.num_planes)]
         return torch.cat(planes, dim=1)

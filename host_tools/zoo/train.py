@@ -178,6 +178,38 @@ def evaluate_denoiser(model, seqs):
 
 # --- DeepFocus data ------------------------------------------------------------------
 
+def crop_mask(c, y, x, H, W, band):
+    """[1, c, c] loss mask of the crop at (y, x) of an H x W frame: 0 in a band
+    along the crop edges that lie inside the frame (the blur there depends on
+    pixels outside the crop); real frame borders stay in."""
+    mask = np.ones((1, c, c), np.float32)
+    if y > 0:
+        mask[:, :band] = 0
+    if y + c < H:
+        mask[:, -band:] = 0
+    if x > 0:
+        mask[:, :, :band] = 0
+    if x + c < W:
+        mask[:, :, -band:] = 0
+    return mask
+
+
+def flip_and_expose(out, r):
+    """Random flips and transpose of every array in out, then (p 0.3) an
+    exposure jitter x e^U(-0.7, 0.7) of color and reference."""
+    if r.random() < 0.5:
+        out = {k: a[..., ::-1] for k, a in out.items()}
+    if r.random() < 0.5:
+        out = {k: a[..., ::-1, :] for k, a in out.items()}
+    if r.random() < 0.5:
+        out = {k: np.swapaxes(a, -1, -2) for k, a in out.items()}
+    e = math.exp(r.uniform(-0.7, 0.7)) if r.random() < 0.3 else 1.0
+    out = {k: np.ascontiguousarray(a) for k, a in out.items()}
+    out["color"] = out["color"] * e
+    out["reference"] = out["reference"] * e
+    return out
+
+
 class FocusSampler:
     def __init__(self, views, crop=64, seed=0):
         self.views, self.crop = views, crop
@@ -190,27 +222,8 @@ class FocusSampler:
         c = self.crop
         y, x = 2 * r.randrange((H - c) // 2 + 1), 2 * r.randrange((W - c) // 2 + 1)
         out = {k: v[k][:, y:y + c, x:x + c] for k in ("color", "depth", "reference")}
-        mask = np.ones((1, c, c), np.float32)
-        m = 8
-        if y > 0:
-            mask[:, :m] = 0
-        if y + c < H:
-            mask[:, -m:] = 0
-        if x > 0:
-            mask[:, :, :m] = 0
-        if x + c < W:
-            mask[:, :, -m:] = 0
-        out["mask"] = mask
-        if r.random() < 0.5:
-            out = {k: a[..., ::-1] for k, a in out.items()}
-        if r.random() < 0.5:
-            out = {k: a[..., ::-1, :] for k, a in out.items()}
-        if r.random() < 0.5:
-            out = {k: np.swapaxes(a, -1, -2) for k, a in out.items()}
-        e = math.exp(r.uniform(-0.7, 0.7)) if r.random() < 0.3 else 1.0
-        out = {k: np.ascontiguousarray(a) for k, a in out.items()}
-        out["color"] = out["color"] * e
-        out["reference"] = out["reference"] * e
+        out["mask"] = crop_mask(c, y, x, H, W, 8)
+        out = flip_and_expose(out, r)
         out["focus"] = np.full((1, 1, 1), v["focus"], np.float32)
         out["aperture"] = np.full((1, 1, 1), v["aperture"], np.float32)
         out["focal_px"] = np.full((1, 1, 1), v["focal_px"], np.float32)
@@ -285,27 +298,8 @@ class StackSampler:
         pick = sorted(r.sample(range(len(s["focus_m"])), min(self.acc, len(s["focus_m"]))))
         out = {"color": s["color"][:, y:y + c, x:x + c], "depth": s["depth"][:, y:y + c, x:x + c],
                "reference": s["reference"][pick, :, y:y + c, x:x + c]}
-        mask = np.ones((1, c, c), np.float32)
-        m = min(stack_band(s, self.diopters), c // 4)
-        if y > 0:
-            mask[:, :m] = 0
-        if y + c < H:
-            mask[:, -m:] = 0
-        if x > 0:
-            mask[:, :, :m] = 0
-        if x + c < W:
-            mask[:, :, -m:] = 0
-        out["mask"] = mask
-        if r.random() < 0.5:
-            out = {k: a[..., ::-1] for k, a in out.items()}
-        if r.random() < 0.5:
-            out = {k: a[..., ::-1, :] for k, a in out.items()}
-        if r.random() < 0.5:
-            out = {k: np.swapaxes(a, -1, -2) for k, a in out.items()}
-        e = math.exp(r.uniform(-0.7, 0.7)) if r.random() < 0.3 else 1.0
-        out = {k: np.ascontiguousarray(a) for k, a in out.items()}
-        out["color"] = out["color"] * e
-        out["reference"] = out["reference"] * e
+        out["mask"] = crop_mask(c, y, x, H, W, min(stack_band(s, self.diopters), c // 4))
+        out = flip_and_expose(out, r)
         out["focus"] = np.asarray(s["focus_m"])[pick].astype(np.float32)
         out["aperture"] = np.full((1, 1, 1), s["aperture"], np.float32)
         out["focal_px"] = np.full((1, 1, 1), s["focal_px"], np.float32)
