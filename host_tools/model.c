@@ -359,14 +359,14 @@ fv_status fv_host_model_bind_any(fv_host_model *m, const char *path, const fv_ex
 enum { MAX_OUT_ATTRS = 128 };
 
 /* The output frame's header when the metadata has fovea.output_attrs (a comma
- * list of metadata keys with numeric values): the input frame's fovea.* float
- * attributes, then the listed keys with their values, which take precedence.
- * Without it the header is empty. */
+ * list of metadata keys with numeric values): the listed keys with their
+ * values, and the input frame's other fovea.* float attributes.  Without it
+ * the header is empty. */
 static fv_status output_attrs(const fv_host_model *m, const fv_exr_image *src, fv_exr_write_options *opt,
                               const char **names, double *values, char (*keys)[128], fv_error *err) {
   const char *list = fv_graph_meta(&m->graph, "fovea.output_attrs");
   if (!list) return FV_OK;
-  int n = 0, own = 0;
+  int own = 0;
   for (const char *p = list; *p; own++) {
     const char *comma = strchr(p, ',');
     size_t len = comma ? (size_t)(comma - p) : strlen(p);
@@ -381,7 +381,7 @@ static fv_status output_attrs(const fv_host_model *m, const fv_exr_image *src, f
     names[own] = keys[own];
     p += len + (comma ? 1 : 0);
   }
-  n = own;
+  int n = own;
   for (int i = 0; src && i < src->num_float_attrs && n < MAX_OUT_ATTRS; i++) {
     const char *nm = src->float_attr_names[i];
     int listed = 0;

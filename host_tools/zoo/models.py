@@ -396,8 +396,6 @@ class Multifocal(nn.Module):
     The last conv starts at zero, so the untrained model is the linear blend;
     tanh bounds the change per plane to +-1 times the input colour."""
 
-    MIN_DEPTH = MIN_DEPTH
-
     def __init__(self, width=32, depth=8, diopters=(0.2, 0.8, 1.4, 2.0)):
         super().__init__()
         self.width, self.depth = width, depth
@@ -430,14 +428,17 @@ class Multifocal(nn.Module):
                 terms.append((dc - dia[k]) * (-1.0 / (dia[k] - dia[k - 1])))
             if k < m - 1:
                 terms.append((dc - dia[k]) * (1.0 / (dia[k + 1] - dia[k])))
+            if not terms:                  # one plane: it takes everything
+                ws.append(diop * 0.0 + 1.0)
+                continue
             far = terms[0] if len(terms) == 1 else torch.maximum(terms[0], terms[1])
-            ws.append(torch.clamp(1.0 - far, 0.0, 1.0) if terms else diop * 0.0 + 1.0)
+            ws.append(torch.clamp(1.0 - far, 0.0, 1.0))
         return torch.cat(ws, dim=1)
 
     def forward(self, color, depth, aperture, focal_px):
-        diop = recip(torch.clamp(depth, min=self.MIN_DEPTH))
+        diop = recip(torch.clamp(depth, min=MIN_DEPTH))
         w = self.blend_weights(diop)
-        blur = diop * 0.0 + aperture * (focal_px * 0.25)   # blur px per 4 D, as a map
+        blur = diop * 0.0 + aperture * (focal_px * 0.25)   # 0.25 * blur px per diopter, as a map
         x = torch.cat([torch.log(torch.relu(color) + 1.0), diop * 0.25, blur, w], dim=1)
         y = torch.tanh(interleaved_body(x, self.inp, self.body, self.outc))
         planes = [torch.relu(w[:, k:k + 1] * color + y[:, 3 * k:3 * k + 3] * color)

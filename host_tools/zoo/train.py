@@ -2,6 +2,7 @@
 
   /usr/bin/python3 host_tools/zoo/train.py rdae16 --minutes 10 [--data data/train]
   /usr/bin/python3 host_tools/zoo/train.py deepfocus --minutes 8 [--data data/focus_train]
+  /usr/bin/python3 host_tools/zoo/train.py multifocal --minutes 3 [--data data/stack_train] [--resume]
 
 Denoisers (rdae*, unet*): 7-frame windows of the 8-frame sequences, random
 crops, flips/transposes (normals adjusted), sequences played backwards with
@@ -25,7 +26,8 @@ and --accommodations of its K references at random; the M planes the model
 makes are blurred and summed as an eye focused at each of those distances
 sees them, and the loss is focus_loss of that retinal image against the
 thin-lens reference, masked as for DeepFocus but with a band as wide as the
-largest blur on the crop (at least 8 px).  Validation: the mean tone-mapped
+largest blur of the stack (stack_band: at least 8 px, at most a quarter of
+the crop).  Validation (default tests/data/display): the mean tone-mapped
 PSNR of the retinal image over every accommodation of every stack, beside the
 linear depth blend's (`fovea baseline multifocal-linear`).
 
