@@ -17,7 +17,7 @@
  * code too.
  *
  * Results: int8 bit for bit the reference kernels' (fv_requantize_s8_ref,
- * fv_lut_s8_ref, fv_add_s8_ref, fv_pool2d_s8_ref max, fv_resize_nearest_ref,
+ * fv_lut_s8_ref, fv_add_s8_ref, fv_pool2d_s8_ref max (any window), fv_resize_nearest_ref,
  * fv_quantize_s8_ref, fv_dequantize_s8_ref); float bit for bit
  * fv_binary_f32_ref, fv_unary_f32_ref and fv_sanitize_f32_ref (the same IEEE operations per element,
  * no contraction, NaN and signed zeros as the reference treats them).
@@ -42,6 +42,9 @@
   /* fv_quantize_s8_ref / fv_dequantize_s8_ref; scale finite and > 0 */                                          \
   void fv_quantize_s8_##isa(const float *x, size_t n, float scale, int32_t zp, int8_t *y);                      \
   void fv_dequantize_s8_##isa(const int8_t *x, size_t n, float scale, int32_t zp, float *y);                    \
+  /* max pooling, any window, stride and padding fv_pool2d_s8_ref takes (maxpool_s8.h): rows [r0, r1) of     \
+   * c * out_h */                                                                                              \
+  void fv_maxpool_s8_##isa(const fv_pool2d_params *p, const int8_t *x, int8_t *y, int r0, int r1);              \
   /* max pooling, 2x2 window, stride 2, no padding, out = floor(in / 2): rows [r0, r1) of c * out_h */          \
   void fv_maxpool2x2_s8_##isa(const int8_t *x, int in_h, int in_w, int8_t *y, int out_h, int out_w, int r0,     \
                               int r1);                                                                           \

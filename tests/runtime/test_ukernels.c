@@ -254,6 +254,62 @@ static void test_maxpool(void **state) {
   }
 }
 
+/* The general max pooling: windows 1-5 (3x3 / 1 / pad 1 and 2x2 / 2 often),
+ * strides 1-4, padding up to the window (windows wholly in the padding too),
+ * either output rounding, widths around every vector width and past a chunk
+ * (FV_MAXPOOL_S8_SPAN), 1-67 channels, the int8 extremes, random bands; and
+ * a window wider than a chunk (the direct loop). */
+typedef void (*maxpool_fn)(const fv_pool2d_params *, const int8_t *, int8_t *, int, int);
+static const maxpool_fn maxpool_fns[NV] = {fv_maxpool_s8_scalar, fv_maxpool_s8_avx2, fv_maxpool_s8_avx512, fv_maxpool_s8_neon};
+
+static int pool_out(int in, int k, int s, int pad0, int pad1, int ceil_mode) {
+  const int span = in + pad0 + pad1 - k;
+  return (ceil_mode ? (span + s - 1) / s : span / s) + 1;
+}
+
+static void test_maxpool_any(void **state) {
+  (void)state;
+  static const int widths[] = {1, 2, 3, 15, 16, 17, 31, 32, 33, 63, 64, 65, 66, 127, 128, 129, 2047, 2048, 2049, 4500};
+  const int nw = (int)(sizeof widths / sizeof widths[0]);
+  for (int it = 0; it < 400; it++) {
+    const int shape = it % 4;  /* 0: 3x3 / 1 / pad 1, 1: 2x2 / 2, 2-3: random */
+    const int kh = shape == 0 ? 3 : shape == 1 ? 2 : rnd_range(1, 5), kw = shape == 0 ? 3 : shape == 1 ? 2 : rnd_range(1, 5);
+    const int sh = shape == 0 ? 1 : shape == 1 ? 2 : rnd_range(1, 4), sw = shape == 0 ? 1 : shape == 1 ? 2 : rnd_range(1, 4);
+    const int pt = shape == 0 ? 1 : rnd_range(0, kh), pl = shape == 0 ? 1 : rnd_range(0, kw);
+    const int pb = shape == 0 ? 1 : rnd_range(0, kh), pr = shape == 0 ? 1 : rnd_range(0, kw);
+    const int c = it % 25 == 0 ? rnd_range(33, 67) : rnd_range(1, 4);
+    const int in_h = rnd_range(1, 9) + kh, in_w = (it < 2 * nw ? widths[it / 2] : rnd_range(1, 300)) + (it & 1) * kw;
+    const int ceil_mode = rnd32() % 4 == 0;
+    const int out_h = pool_out(in_h, kh, sh, pt, pb, ceil_mode), out_w = pool_out(in_w, kw, sw, pl, pr, ceil_mode);
+    const fv_pool2d_params p = {FV_POOL_MAX, c, in_h, in_w, out_h, out_w, kh, kw, sh, sw, pt, pl, 0};
+    const size_t nx = (size_t)c * in_h * in_w, ny = (size_t)c * out_h * out_w;
+    int8_t *x = xmalloc(nx), *want = xmalloc(ny + 1), *got = xmalloc(ny + 1);
+    fill_s8(x, nx, it % 3);
+    fv_pool2d_s8_ref(&p, rnd_s8(), NULL, 0, x, want);
+    for (int v = 0; v < NV; v++) {
+      memset(got, 0x5a, ny + 1);
+      int cut[4];
+      bands(c * out_h, cut);
+      for (int k = 0; k < 3; k++) maxpool_fns[v](&p, x, got, cut[k], cut[k + 1]);
+      check_s8(got, want, ny, "maxpool", v);
+      assert_int_equal(got[ny], 0x5a);
+    }
+    free(x), free(want), free(got);
+  }
+  /* wider than a chunk: 2 rows of 2100, window 2 x 2060, stride 3, padding 2 */
+  const fv_pool2d_params p = {FV_POOL_MAX, 2, 2, 2100, 2, pool_out(2100, 2060, 3, 2, 2, 0), 2, 2060, 1, 3, 1, 2, 0};
+  const size_t nx = (size_t)2 * 2 * 2100, ny = (size_t)2 * 2 * p.out_w;
+  int8_t *x = xmalloc(nx), *want = xmalloc(ny), *got = xmalloc(ny);
+  fill_s8(x, nx, 0);
+  fv_pool2d_s8_ref(&p, 0, NULL, 0, x, want);
+  for (int v = 0; v < NV; v++) {
+    memset(got, 0x5a, ny);
+    maxpool_fns[v](&p, x, got, 0, 4);
+    check_s8(got, want, ny, "maxpool wide", v);
+  }
+  free(x), free(want), free(got);
+}
+
 static void test_resize2x(void **state) {
   (void)state;
   /* both index conventions the zoo uses for 2x give source i / 2 */
@@ -539,7 +595,8 @@ static void test_zero_length(void **state) {
 int main(void) {
   const struct CMUnitTest tests[] = {
       cmocka_unit_test(test_requantize), cmocka_unit_test(test_lut),          cmocka_unit_test(test_add),
-      cmocka_unit_test(test_quantize),   cmocka_unit_test(test_maxpool),      cmocka_unit_test(test_resize2x),
+      cmocka_unit_test(test_quantize),   cmocka_unit_test(test_maxpool),      cmocka_unit_test(test_maxpool_any),
+      cmocka_unit_test(test_resize2x),
       cmocka_unit_test(test_pool_resize_rows),
       cmocka_unit_test(test_binary_f32), cmocka_unit_test(test_unary_f32),    cmocka_unit_test(test_shuffle),
       cmocka_unit_test(test_sanitize),
