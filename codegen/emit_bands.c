@@ -67,7 +67,7 @@ int fv_emit_band_ok(const emitter *e, const fv_node *n) {
     if (s8) return !n->s8 || fv_emit_s8_conv_fast(e, n);
     return n->precision == FV_STORE_F16 || e->f32_isa != FV_ISA_REF;
   case FV_HALO_S2D: case FV_HALO_D2S: return 1;
-  case FV_HALO_POOL:  /* int8: the 2x2/2 max ukernel only (fv_pool2d_s8_ref has no row form) */
+  case FV_HALO_POOL:  /* int8: the 2x2/2 max ukernel only (fv_maxpool_s8 and fv_pool2d_s8_ref have no row form) */
     return s8 ? fv_emit_s8_pool_fast(g, n) : 1;
   case FV_HALO_RESIZE:  /* linear has no row form */
     return n->attrs.resize_mode == FV_RESIZE_NEAREST;

@@ -13,7 +13,8 @@
 
 static const struct { unsigned family; const char *op; } uk_files[] = {
     {K_UK_REQUANT, "requantize_s8"}, {K_UK_ADD, "add_s8"},         {K_UK_QUANT, "quantize_s8"},
-    {K_UK_POOL | K_UK_POOL_ROWS, "maxpool2x2_s8"}, {K_UK_RESIZE | K_UK_RESIZE_ROWS, "resize2x_s8"},
+    {K_UK_POOL | K_UK_POOL_ROWS, "maxpool2x2_s8"}, {K_UK_MAXPOOL, "maxpool_s8"},
+    {K_UK_RESIZE | K_UK_RESIZE_ROWS, "resize2x_s8"},
     {K_UK_BINARY, "binary_f32"},
     {K_UK_SHUFFLE, "shuffle"}, {K_UK_SANITIZE, "sanitize_f32"},
 };
@@ -47,6 +48,7 @@ static const struct {
     {K_QUANTIZE | K_UK_QUANT, 0, {"quantize_ref.c"}},  /* ukernels: the scalar variant is the reference */
     {K_FP16, K_QUANTIZE, {"convert_f16_ref.c"}},
     {K_UK_SANITIZE, 0, {"sanitize_f32_ref.c"}},  /* ukernels: its scalar variant is the reference too */
+    {K_UK_MAXPOOL, 0, {"maxpool_s8.h"}},  /* the driver every maxpool_s8_<isa>.c inlines */
     {K_UK_ANY, 0, {"ukernels.h"}},
 };
 

@@ -45,9 +45,10 @@ enum family {
   K_UK_BINARY = 1 << 21, K_UK_SHUFFLE = 1 << 22,
   K_UK_POOL_ROWS = 1 << 23, K_UK_RESIZE_ROWS = 1 << 24,  /* their row-view forms, called directly in a band */
   K_UK_SANITIZE = 1 << 25,  /* the graph-input clamp, called directly (memory-bound: one thread streams it) */
+  K_UK_MAXPOOL = 1 << 26,   /* int8 max pooling of any other window (maxpool_s8.h) */
 };
 #define K_UK_DIRECT (K_UK_SHUFFLE | K_UK_POOL_ROWS | K_UK_RESIZE_ROWS | K_UK_SANITIZE)  /* not through run_uk */
-#define K_UK_ANY (K_UK_REQUANT | K_UK_ADD | K_UK_QUANT | K_UK_POOL | K_UK_RESIZE | K_UK_BINARY | K_UK_DIRECT)
+#define K_UK_ANY (K_UK_REQUANT | K_UK_ADD | K_UK_QUANT | K_UK_POOL | K_UK_MAXPOOL | K_UK_RESIZE | K_UK_BINARY | K_UK_DIRECT)
 
 /* fp16 tensors are binary16 bit patterns (docs/numerics.md) */
 static inline const char *fv_emit_ctype(fv_storage s) { return s == FV_STORE_S8 ? "int8_t" : s == FV_STORE_F16 ? "uint16_t" : "float"; }
@@ -77,6 +78,7 @@ int fv_emit_uk_plane_step(const int64_t d[4], const int64_t y[4]);
 void fv_emit_pool_params(FILE *c, const char *indent, const fv_node *n, const int64_t xd[4], const int64_t yd[4]);
 void fv_emit_resize_params(FILE *c, const char *indent, const fv_resize_params *p);
 int fv_emit_s8_pool_fast(const fv_graph *g, const fv_node *n);
+int fv_emit_s8_maxpool_any(const fv_graph *g, const fv_node *n);
 int fv_emit_resize_is_2x(const fv_resize_params *p);
 const char *fv_emit_binary_name(fv_op op);
 void fv_emit_convert_f16(emitter *e, const fv_node *n, const char *indent, const char *x, const char *y,

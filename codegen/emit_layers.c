@@ -70,6 +70,14 @@ int fv_emit_s8_pool_fast(const fv_graph *g, const fv_node *n) {
          yd[3] == xd[3] / 2 && xd[0] == 1;
 }
 
+/* Whether int8 pooling node n runs the general max pooling ukernel (any other
+ * window, stride and padding; batch 1, as the reference's plane loop). */
+int fv_emit_s8_maxpool_any(const fv_graph *g, const fv_node *n) {
+  int64_t xd[4];
+  fv_emit_dims4(g, n->inputs[0], xd);
+  return n->op == FV_OP_MAXPOOL && xd[0] == 1 && !fv_emit_s8_pool_fast(g, n);
+}
+
 /* Whether a nearest Resize is an exact 2x upsampling (every source index i / 2). */
 int fv_emit_resize_is_2x(const fv_resize_params *p) {
   if (p->mode != FV_RESIZE_NEAREST || p->out_h != 2 * p->in_h || p->out_w != 2 * p->in_w) return 0;
@@ -209,6 +217,10 @@ static void pool_layer(emitter *e, const layer *l) {
                "    run_uk(ctx, &u, %d, 1);\n", l->x, l->y, (int)l->xd[2], (int)l->xd[3], (int)l->yd[2], (int)l->yd[3],
             (int)(l->yd[1] * l->yd[2]));
     e->used |= K_UK_POOL;
+  } else if (l->s8 && fv_emit_s8_maxpool_any(e->g, n)) {  /* rows split over the pool, two at a time */
+    fprintf(c, "    const uk_call u = {.kind = UK_MAXPOOL, .p = &p, .x = %s, .y = %s};\n    run_uk(ctx, &u, %d, 2);\n", l->x, l->y,
+            (int)(l->yd[1] * l->yd[2]));
+    e->used |= K_UK_MAXPOOL;
   } else if (l->s8) {
     char rq[32] = "NULL";
     if (n->s8->rq_by_count) snprintf(rq, sizeof rq, "n%d_rq_count", l->ni);

@@ -101,10 +101,13 @@ static fv_status emit_conv_runner(const emitter *e, const char *dt, const char *
 static fv_status emit_ukernels(const emitter *e, fv_error *err) {
   static const struct { unsigned family; const char *section; } cases[] = {
       {K_UK_REQUANT, "uk_requant"}, {K_UK_ADD, "uk_add"},       {K_UK_QUANT, "uk_quant"},
-      {K_UK_POOL, "uk_pool"},       {K_UK_RESIZE, "uk_resize"}, {K_UK_BINARY, "uk_binary"},
+      {K_UK_POOL, "uk_pool"},       {K_UK_MAXPOOL, "uk_maxpool"}, {K_UK_RESIZE, "uk_resize"},
+      {K_UK_BINARY, "uk_binary"},
   };
   const fv_template_var vars[] = {{"ISA", e->uk_isa}, {NULL, NULL}};
   fv_status st = put(e, "uk_head", NULL, err);
+  if (!st && (e->used & K_UK_MAXPOOL)) st = put(e, "uk_maxpool_kind", NULL, err);
+  if (!st) st = put(e, "uk_head_rest", NULL, err);
   for (size_t i = 0; !st && i < sizeof cases / sizeof cases[0]; i++)
     if (e->used & cases[i].family) st = put(e, cases[i].section, vars, err);
   return st ? st : put(e, "uk_tail", NULL, err);

@@ -49,6 +49,17 @@ static void quantize_s8(const fv_interp *in, const float *x, size_t n, float sca
   }
 }
 
+/* int8 max pooling (any window), batch 1: the whole tensor, rows [0, c * out_h) */
+static void maxpool_s8(const fv_interp *in, const fv_pool2d_params *p, const int8_t *x, int8_t *y) {
+  switch (simd_level(in)) {
+#if defined(__x86_64__)
+  case 2: fv_maxpool_s8_avx512(p, x, y, 0, p->c * p->out_h); return;
+  case 1: fv_maxpool_s8_avx2(p, x, y, 0, p->c * p->out_h); return;
+#endif
+  default: fv_pool2d_s8_ref(p, 0, NULL, 0, x, y); return;
+  }
+}
+
 /* A convolution node's packed weights for the best kernel this CPU runs. */
 struct fv_interp_conv {
   int tried;       /* packing was attempted (it may have been declined) */
@@ -318,7 +329,8 @@ static void run_node_s8(fv_interp *in, const fv_node *n, const int8_t *const *in
   case FV_OP_AVGPOOL: {
     fv_pool2d_params p;
     fv_node_pool_params(n, xd, yd, &p);
-    fv_pool2d_s8_ref(&p, xt->q.zero_point, s->rq_by_count, yt->q.zero_point, ins[0], y);
+    if (p.kind == FV_POOL_MAX && xd[0] == 1) maxpool_s8(in, &p, ins[0], y);
+    else fv_pool2d_s8_ref(&p, xt->q.zero_point, s->rq_by_count, yt->q.zero_point, ins[0], y);
     break;
   }
   case FV_OP_CONCAT: {

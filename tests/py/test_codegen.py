@@ -164,6 +164,9 @@ def zoo_int8_bit_exact_on_host_and_under_qemu():
             # larger denoisers run the same kernels with more channels) to bound CI time
             boards = ["host"] if SANITIZE or name not in ("rdae8", "deepfocus") else ["host", "a76", "a53", "armv7"]
             check_int8(os.path.join(ROOT, "models", name + ".onnx"), fdir, tmp, 48, 64, boards)
+            if name == "deepfocus":  # its 3x3 / 1 max pools: the general int8 ukernel, not the reference
+                kernels = os.listdir(os.path.join(tmp, "gen_int8_host", "fovea", "kernels"))
+                assert "maxpool_s8_scalar.c" in kernels and "pool2d_s8_ref.c" not in kernels, kernels
 
 
 def assert_close(a, b, what, rel_l2):
