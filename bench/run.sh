@@ -26,6 +26,8 @@
 #   kernels    bench/kernels/run.sh --int8: Fovea's int8 3x3 convolutions 16->16, 32->32,
 #              8->8, 3->16 per x86 tier build (host, host-avx2), with the run's int8 peaks,
 #              into $BENCH_OUT/<date>.kernels.md
+#   pool       BENCH_PROG=pool_bench bench/kernels/run.sh: DeepFocus's int8 MaxPool 3x3 / 1
+#              per x86 tier build, reference and ukernels, into $BENCH_OUT/<date>.pool.md
 # Repeats at 720p are few (a 720p rdae32 frame is 1-10 s in the slower runtimes):
 # see BENCH_*_REPS below; the report's medians pool all rounds.
 set -u
@@ -158,6 +160,14 @@ if bench/kernels/run.sh --int8 --no-ref --reps "$KREPS" --size "$SIZE" --shapes 
   say "kernels done in $(( $(date +%s) - t )) s: $OUTDIR/$DATE.kernels.md"
 else
   fail kernels "bench/kernels/run.sh failed (see $LOG)"
+fi
+
+# --- Fovea's int8 max pooling per ISA tier (DeepFocus's 3x3 / 1 / pad 1, one channel)
+t=$(date +%s)
+if BENCH_PROG=pool_bench bench/kernels/run.sh --reps $((KREPS * 4 + 1)) --size "$SIZE" > "$OUTDIR/$DATE.pool.md" 2>> "$LOG"; then
+  say "pool done in $(( $(date +%s) - t )) s: $OUTDIR/$DATE.pool.md"
+else
+  fail pool "BENCH_PROG=pool_bench bench/kernels/run.sh failed (see $LOG)"
 fi
 
 # --- report
