@@ -8,7 +8,7 @@
 #   bench/cost_check.sh                                      5 models x int8,fp32 at 1280x720
 #   COST_MODELS=rdae16 COST_PRECS=int8 COST_SIZE=640x384 bench/cost_check.sh
 #   COST_RECALIBRATE=1 bench/cost_check.sh                   also print the refitted host constant
-#   COST_RECALIBRATE=write bench/cost_check.sh               and write it into host_tools/cost_model.c
+#   COST_RECALIBRATE=write bench/cost_check.sh               and write it into codegen/board_cost.c
 # Writes build/cost_check/<model>_<prec>_<size>.csv and build/cost_check/check.md.
 # One thread, one process at a time; on a loaded machine read the medians, not a frame.
 set -eu

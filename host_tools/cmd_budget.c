@@ -10,7 +10,7 @@
 #include <string.h>
 
 #include "commands.h"
-#include "cost_model.h"
+#include "latency.h"
 #include "foveate_cost.h"
 #include "io/atomic_file.h"
 
@@ -24,7 +24,7 @@ static const char *budget_usage =
     "  it is over, naming the layers that take the most time.\n"
     "  --trace T       the time is T's median frame (a model_run_profile trace taken on the board);\n"
     "                  without it, the board's cost model: per layer max(MACs / compute rate,\n"
-    "                  bytes / DRAM bandwidth), summed (constants: host_tools/cost_model.c)\n"
+    "                  bytes / DRAM bandwidth), summed (constants: codegen/board_cost.c)\n"
     "  --budgets FILE  default $FOVEA_BUDGETS, ./budgets/budgets.txt, then beside the binary\n"
     "  --name NAME     the model's name in the budgets file (default: MODEL's file name without .onnx)\n"
     "  --qparams Q     mixed: the per-layer int8/fp16 choice (required); int8: checked, not needed\n"

@@ -5,7 +5,7 @@
 #include <string.h>
 
 #include "commands.h"
-#include "cost_model.h"
+#include "latency.h"
 #include "io/atomic_file.h"
 
 static const char *profile_usage =
@@ -16,7 +16,7 @@ static const char *profile_usage =
     "    median and p99 (nearest rank) time; in frame: the mean over the 20% of frames nearest the\n"
     "    median frame, and its share of the median frame; MACs, GMAC/s and the percent of the board's\n"
     "    peak: cores x clock x MACs/cycle of the trace's precision (cost-model constants,\n"
-    "    host_tools/cost_model.c; mixed uses the int8 rate)\n"
+    "    codegen/board_cost.c; mixed uses the int8 rate)\n"
     "  then the median frame and, against it, the sum of the in-frame column and the sum of the\n"
     "  medians, with the gaps (docs/profiling.md).\n"
     "  --board B        board profile boards/B.mk for the peak (default host: traces are measured here)\n"
@@ -116,7 +116,7 @@ int fv_cmd_profile(int argc, char **argv) {
   printf("profile: %s (model %s, precision %s): %d frames, %d skipped\n", path, t.model[0] ? t.model : "?",
          t.precision[0] ? t.precision : "?", t.num_frames, t.frames_skipped);
   printf("peak: %s on %s (%s%s): %d core%s x %d MHz x %.0f MACs/cycle = %.1f GMAC/s; cost-model constant "
-         "(host_tools/cost_model.c)%s\n",
+         "(codegen/board_cost.c)%s\n",
          prec_name, board.name, c.core, c.known ? "" : ", not in the table", nc, nc == 1 ? "" : "s", board.clock_mhz, mpc,
          peak, !strcmp(t.precision, "mixed") ? "; mixed: the int8 rate" : "");
   row *rows = malloc(((size_t)t.num_layers + 1) * sizeof *rows);

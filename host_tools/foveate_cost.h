@@ -1,12 +1,12 @@
 /* The cost of a foveated frame per ring (docs/foveation.md): the cost model
- * (cost_model.h) of the network on the foveal window, and of each ring's
+ * (codegen/board_cost.h, host_tools/latency.h) of the network on the foveal window, and of each ring's
  * network at the size it runs; the atrous ring by an operation count. */
 #ifndef FV_HOST_FOVEATE_COST_H
 #define FV_HOST_FOVEATE_COST_H
 
 #include <stddef.h>
 
-#include "cost_model.h"
+#include "latency.h"
 #include "foveate.h"
 
 typedef struct fv_ring_cost {

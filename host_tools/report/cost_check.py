@@ -11,7 +11,7 @@ first word before '_') gives the Conv kernels and widths.  Prints one row per la
 class: the median and range of measured / predicted over its layers, and how many.
 
 --recalibrate prints the host constants this measurement implies (refit() says how),
---write puts them into host_tools/cost_model.c's host row.  The MACs per cycle stay the
+--write puts them into codegen/board_cost.c's host row.  The MACs per cycle stay the
 register peaks (bench/peak), which `fovea profile` divides by for %peak: what a Conv
 sustains goes into the row's Conv efficiencies instead.
 Only the standard library and onnx (python3-onnx)."""
@@ -24,7 +24,7 @@ import statistics
 import sys
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-COST_MODEL_C = os.path.join(ROOT, "host_tools", "cost_model.c")
+COST_MODEL_C = os.path.join(ROOT, "codegen", "board_cost.c")
 OFF = 1.5   # a class median outside [1/OFF, OFF] is "off"
 
 ELEMENTWISE = {"Add", "Sub", "Mul", "Div", "Max", "Min", "Mod", "Relu", "LeakyRelu", "Elu", "Tanh", "Sigmoid", "Clip",
@@ -140,7 +140,7 @@ PREC_KEY = {"int8": "e8", "fp16": "e16", "fp32": "e32"}
 
 
 def host_consts():
-    """(source, match, {'gbs', 'int8', 'fp16', 'fp32'}) of cost_model.c's host row."""
+    """(source, match, {'gbs', 'int8', 'fp16', 'fp32'}) of board_cost.c's host row."""
     src = open(COST_MODEL_C).read()
     m = HOST_ROW.search(src)
     if not m:
@@ -214,7 +214,7 @@ def main():
     ap.add_argument("csvs", nargs="+")
     ap.add_argument("--md")
     ap.add_argument("--recalibrate", action="store_true")
-    ap.add_argument("--write", action="store_true", help="with --recalibrate: edit host_tools/cost_model.c's host row")
+    ap.add_argument("--write", action="store_true", help="with --recalibrate: edit codegen/board_cost.c's host row")
     a = ap.parse_args()
     runs = read(a.csvs)
     lines = [f"Runs: {', '.join(f'{m} {p} ({len(r)} layers)' for m, p, r in runs)}.", ""]

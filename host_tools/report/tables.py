@@ -225,7 +225,7 @@ def main():
                        "Conv predicted", "Conv ratio", "Conv GMAC/s", "other measured", "other predicted", "other ratio"],
                       body))
     L.append("Predicted: board host's constants on 1 core (model_run_profile is built with one thread): the host "
-             "row of host_tools/cost_model.c (2500 MHz x 128 int8 / 32 fp32 MACs per cycle, the Conv efficiencies "
+             "row of codegen/board_cost.c (2500 MHz x 128 int8 / 32 fp32 MACs per cycle, the Conv efficiencies "
              "and DRAM bandwidth fitted by bench/cost_check.sh). Ratio = measured / predicted. "
              "Per-layer tables: `build/report/work/trace/*.calibrate.csv`.\n")
     L += cost_classes(res)

@@ -9,12 +9,12 @@ CFLAGS_F := -std=c11 -D_GNU_SOURCE -O1 -g -ffp-contract=off -march=native $(SAN)
 LIBS     := -lprotobuf-c -lOpenEXRCore-3_1 -lcrypto -lm
 ONNX_PROTO := /usr/lib/python3/dist-packages/onnx/onnx.proto
 
-# The parsers and everything they reach (host_tools/cost_model.c: budgets and traces):
+# The parsers and everything they reach (host_tools/latency.c: budgets and traces):
 # the runtime, codegen and quant layers whole, and the host files the parsers use.
 include mk/layers.mk
 LIB_SRC := $(RUNTIME_SRC) $(CODEGEN_SRC) $(QUANT_SRC) $(wildcard host_tools/io/*.c) \
            runtime/platform/frame_convert.c runtime/platform/npy_frame.c \
-           host_tools/model.c host_tools/array.c host_tools/cmd_info.c host_tools/args.c host_tools/cost_model.c
+           host_tools/model.c host_tools/array.c host_tools/cmd_info.c host_tools/args.c host_tools/latency.c
 # emit.c needs the embedded sources of a full build; no parser reaches it
 LIB_SRC := $(filter-out codegen/emit.c,$(LIB_SRC))
 LIB_OBJ := $(patsubst %.c,$(FUZZ_OUT)/obj/%.o,$(LIB_SRC)) $(FUZZ_OUT)/obj/gen/onnx.pb-c.o

@@ -1,9 +1,9 @@
 /* libFuzzer: the latency-budget file (fv_budgets_load, budgets/budgets.txt;
- * host_tools/cost_model.c), then lookups of what it returned.
+ * host_tools/latency.c), then lookups of what it returned.
  *   build/fuzz/fuzz_budget build/fuzz/corpus/budget */
 #include <string.h>
 
-#include "../../host_tools/cost_model.h"
+#include "../../host_tools/latency.h"
 #include "fuzz_common.h"
 
 int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size) {

@@ -1,11 +1,11 @@
 /* libFuzzer: Chrome/Perfetto traces of model_run_profile (fv_trace_load: a
- * JSON parser and the per-layer statistics; host_tools/cost_model.c), read by
+ * JSON parser and the per-layer statistics; host_tools/latency.c), read by
  * fovea profile and fovea budget.
  *   build/fuzz/fuzz_trace build/fuzz/corpus/trace -dict=build/fuzz/trace.dict */
 #include <math.h>
 #include <string.h>
 
-#include "../../host_tools/cost_model.h"
+#include "../../host_tools/latency.h"
 #include "fuzz_common.h"
 
 int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size) {

@@ -1,6 +1,6 @@
 /* Latency of a model on a board, three ways (docs/profiling.md):
  *
- *   cost model   per layer, MACs and bytes (activations in and out, weights)
+ *   cost model   (codegen/board_cost.h) per layer, MACs and bytes (activations in and out, weights)
  *                against the board's compute rate and DRAM bandwidth:
  *                t = max(MACs / (cores x clock x MACs per cycle),
  *                        bytes / bandwidth)              a roofline, so a floor
@@ -11,63 +11,12 @@
  *
  * fovea profile (host_tools/cmd_profile.c) reads traces; fovea budget and
  * fovea select (host_tools/cmd_budget.c) use all three. */
-#ifndef FV_HOST_COST_MODEL_H
-#define FV_HOST_COST_MODEL_H
+#ifndef FV_HOST_LATENCY_H
+#define FV_HOST_LATENCY_H
 
 #include <stdint.h>
 
-#include "../codegen/boards.h"
-#include "../codegen/ir.h"
-
-/* ---- the constants of a board ------------------------------------------ */
-
-enum { FV_COST_S8, FV_COST_F16, FV_COST_F32, FV_COST_NPREC };
-
-typedef struct fv_cost_consts {
-  const char *core;                   /* "Cortex-A78 (SDOT)": what the rates assume */
-  double macs_per_cycle[FV_COST_NPREC]; /* per core: conv MACs per cycle, int8/fp16/fp32 */
-  int vector_bytes;                   /* SIMD register width: elementwise lanes per cycle = this / element bytes */
-  double dram_gbs;                    /* sustained DRAM bandwidth, GB/s (1e9 bytes/s), all cores together */
-  int known;                          /* 1: from the table in cost_model.c; 0: derived from the profile's flags */
-  double conv_efficiency[FV_COST_NPREC]; /* share of the peak a Conv sustains (fitted on the host by
-                                          * bench/cost_check.sh); 0 means 1: the roofline */
-} fv_cost_consts;
-
-/* The constants for a board: by name from the table (xr2, a76, a55, a53,
- * armv7, host), else from BOARD_DOTPROD/BOARD_FP16 with Cortex-A defaults. */
-void fv_cost_consts_for(const fv_board *b, fv_cost_consts *c);
-
-/* Peak conv rate in GMAC/s: cores x clock x MACs per cycle (cores <= 0: the
- * board's). `prec` is FV_COST_S8/F16/F32; fp16 on a board without fp16
- * arithmetic runs at the fp32 rate. */
-double fv_cost_peak_gmacs(const fv_board *b, const fv_cost_consts *c, int prec, int cores);
-
-/* "int8", "fp16", "fp32", "mixed" -> the rate class of fovea profile's %peak
- * column (mixed: int8); -1 for anything else. */
-int fv_cost_prec_of_name(const char *precision);
-
-/* ---- a model's cost ----------------------------------------------------- */
-
-typedef struct fv_cost_layer {
-  char name[128], op[32];
-  int step;                     /* position among the live nodes (= the generated code's step) */
-  int prec;                     /* FV_COST_S8/F16/F32: the node's precision */
-  int64_t macs, elems;          /* MACs; elements touched (elementwise work) */
-  int64_t bytes_in, bytes_out, bytes_w; /* activations read, written; weights read */
-  double compute_ms, memory_ms, ms;     /* ms = max(compute_ms, memory_ms) */
-} fv_cost_layer;
-
-typedef struct fv_cost_model {
-  char model[128], precision[16], board[64];
-  int64_t width, height;
-  int cores;
-  fv_cost_consts consts;
-  int num_layers;
-  fv_cost_layer *layers;
-  double ms, compute_ms, memory_ms;   /* sums over layers (compute/memory: of the layers bound by it) */
-  int64_t macs, bytes;
-  int compute_bound, memory_bound;    /* layer counts */
-} fv_cost_model;
+#include "../codegen/board_cost.h"
 
 /* Costs MODEL at WxH in `precision` (int8, fp16, fp32, mixed; mixed needs
  * the .fvq's per-layer choice, int8 reads qparams only to check the file)
@@ -76,7 +25,6 @@ typedef struct fv_cost_model {
  * fp32; graph inputs and outputs cross as float32. */
 fv_status fv_cost_model_build(const char *model_path, const char *precision, const char *qparams, int64_t width,
                               int64_t height, const fv_board *b, int cores, fv_cost_model *m, fv_error *err);
-void fv_cost_model_free(fv_cost_model *m);
 
 /* ---- traces from model_run_profile -------------------------------------- */
 
