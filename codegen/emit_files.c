@@ -47,6 +47,7 @@ static const struct {
     {K_QUANTIZE | K_UK_QUANT, 0, {"quantize_ref.c"}},  /* ukernels: the scalar variant is the reference */
     {K_FP16, K_QUANTIZE, {"convert_f16_ref.c"}},
     {K_UK_SANITIZE, 0, {"sanitize_f32_ref.c"}},  /* ukernels: its scalar variant is the reference too */
+    {K_SOFTMAX, 0, {"softmax_f32_ref.c", "softmax_f32.h"}},
     {K_UK_ANY, 0, {"ukernels.h"}},
 };
 

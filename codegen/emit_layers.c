@@ -240,6 +240,18 @@ static void resize_layer(emitter *e, const layer *l) {
   e->used |= K_RESIZE;
 }
 
+/* Float only: an int8 model keeps Softmax in float between conversions (its
+ * s8 rule is NONE), as the interpreter does. */
+static fv_status softmax_layer(emitter *e, const layer *l, fv_error *err) {
+  if (l->s8) return fv_fail(err, FV_ERR_UNSUPPORTED, "%s: node \"%s\": an int8 Softmax (it runs in float)", e->g->path, l->n->name);
+  int64_t outer, len, inner;
+  fv_node_softmax_bounds(e->g, l->n, &outer, &len, &inner);
+  fprintf(e->c, "    fv_softmax_%s_ref(%s, %lld, %lld, %lld, %s);\n", l->n->precision == FV_STORE_F16 ? "f16" : "f32", l->x,
+          (long long)outer, (long long)len, (long long)inner, l->y);
+  e->used |= K_SOFTMAX;
+  return FV_OK;
+}
+
 static fv_status concat_layer(emitter *e, const layer *l, fv_error *err) {
   const fv_graph *g = e->g;
   const fv_node *n = l->n;
@@ -437,6 +449,7 @@ fv_status fv_emit_node(emitter *e, int ni, fv_error *err) {
   case FV_OP_MAXPOOL: case FV_OP_AVGPOOL: pool_layer(e, &l); break;
   case FV_OP_RESIZE: case FV_OP_UPSAMPLE: resize_layer(e, &l); break;
   case FV_OP_CONCAT: st = concat_layer(e, &l, err); break;
+  case FV_OP_SOFTMAX: st = softmax_layer(e, &l, err); break;
   case FV_OP_SPACE_TO_DEPTH: case FV_OP_DEPTH_TO_SPACE: case FV_OP_SLICE: case FV_OP_PAD: case FV_OP_IDENTITY:
     copy_layer(e, &l);
     break;

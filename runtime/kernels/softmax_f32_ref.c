@@ -1,5 +1,6 @@
 #include <math.h>
 
+#include "fovea/fp16.h"
 #include "softmax_f32.h"
 
 /* Max subtracted first, so large inputs do not overflow expf; y holds the
@@ -14,5 +15,20 @@ void fv_softmax_f32_ref(const float *x, int64_t outer, int64_t n, int64_t inner,
       float sum = 0.0f;
       for (int64_t k = 0; k < n; k++) sum += ys[k * inner] = expf(xs[k * inner] - mx);
       for (int64_t k = 0; k < n; k++) ys[k * inner] /= sum;
+    }
+}
+
+/* The same sums in the same order; y cannot hold a float exponential, so each
+ * is computed again for its quotient (expf of the same value: the same bits). */
+void fv_softmax_f16_ref(const uint16_t *x, int64_t outer, int64_t n, int64_t inner, uint16_t *y) {
+  for (int64_t o = 0; o < outer; o++)
+    for (int64_t i = 0; i < inner; i++) {
+      const uint16_t *xs = x + o * n * inner + i;
+      uint16_t *ys = y + o * n * inner + i;
+      float mx = -INFINITY;
+      for (int64_t k = 0; k < n; k++) mx = fv_f16_widen(xs[k * inner]) > mx ? fv_f16_widen(xs[k * inner]) : mx;
+      float sum = 0.0f;
+      for (int64_t k = 0; k < n; k++) sum += expf(fv_f16_widen(xs[k * inner]) - mx);
+      for (int64_t k = 0; k < n; k++) ys[k * inner] = fv_f16_narrow(expf(fv_f16_widen(xs[k * inner]) - mx) / sum);
     }
 }

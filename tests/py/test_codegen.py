@@ -526,5 +526,55 @@ def mixed_precision_generated_bit_exact_tiled_and_untiled():
                 assert_same_outputs(out, ref, f"{name} mixed {tag} ({chains} chains)")
 
 
+class SoftmaxNet(nn.Module):
+    """Softmax over the channels between two Convs (int8: in float between
+    conversions), and over the width straight from the input (inner = 1)."""
+    def __init__(self):
+        super().__init__()
+        self.c1, self.c2 = nn.Conv2d(4, 6, 3, padding=1), nn.Conv2d(6, 3, 1)
+
+    def forward(self, x):
+        return self.c2(torch.softmax(self.c1(x), dim=1)), torch.softmax(x, dim=-1)
+
+
+@test
+def softmax_generated_equals_the_interpreter():
+    """A model with Softmax compiles, and its generated code equals `fovea run`:
+    int8 bit for bit, fp16 bit for bit, fp32 bit for bit
+    on the Softmax of the input (z; the same kernel source) and within relative
+    L2 1e-5 behind the fused multiply-add convolution (y, as for the zoo)."""
+    torch.manual_seed(3)
+    h, w = 12, 20
+    with tempfile.TemporaryDirectory() as tmp:
+        path = os.path.join(tmp, "softmax.onnx")
+        torch.onnx.export(SoftmaxNet().eval(), torch.rand(1, 4, h, w), path, input_names=["x"], output_names=["y", "z"],
+                          opset_version=13)
+        fdir = os.path.join(tmp, "frames")
+        rng = np.random.default_rng(3)
+        for f in range(2):
+            os.makedirs(os.path.join(fdir, f"f{f}"))
+            np.save(os.path.join(fdir, f"f{f}", "x.npy"), (rng.standard_normal((1, 4, h, w)) * 3).astype(np.float32))
+        frames = os.path.join(fdir, "*")
+        q = os.path.join(tmp, "q.fvq")
+        sh([FOVEA, "calibrate", path, "--frames", frames, "-o", q])
+        for prec, qp in (("int8", q), ("fp16", None), ("fp32", None)):
+            tag = prec
+            ref = os.path.join(tmp, "ref_" + tag)
+            sh([FOVEA, "run", path, "--precision", prec, "--frames", frames, "--out", ref] + (["--qparams", qp] if qp else []))
+            d = os.path.join(tmp, "gen_" + tag)
+            sh([FOVEA, "compile", path, "--precision", prec, "--size", f"{w}x{h}", "-o", d] + (["--qparams", qp] if qp else []))
+            assert "softmax_f32_ref.c" in os.listdir(os.path.join(d, "fovea", "kernels")), tag
+            build(d)
+            out = os.path.join(tmp, "out_" + tag)
+            run_generated(d, frames, out)
+            if prec == "fp32":
+                assert_close(out, ref, f"softmax {tag}", 1e-5)
+                for fr in ("f0", "f1"):
+                    got, want = np.load(os.path.join(out, fr, "z.npy")), np.load(os.path.join(ref, fr, "z.npy"))
+                    assert np.array_equal(got.view(np.uint32), want.view(np.uint32)), f"softmax fp32 {fr}/z differs"
+            else:
+                assert_same_outputs(out, ref, f"softmax {tag}")
+
+
 if __name__ == "__main__":
     fvtest.main()

@@ -1280,11 +1280,11 @@ def long_recurrent_int8_run_stays_bounded():
 
 
 @test
-def softmax_over_channels_runs_in_every_precision_and_compile_refuses_it():
+def softmax_over_channels_runs_in_every_precision():
     """Softmax over the channels (issue 14's per-pixel filter weights), added
     through docs/adding-an-operator.md: fp32, fp16 and int8 (where it stays in
     float between conversions) against torch, each pixel's weights summing to
-    one; `fovea compile` refuses it in one line until emit.c has its call."""
+    one.  Its generated code is test_codegen's softmax_generated_equals_the_interpreter."""
     torch.manual_seed(5)
     net = nn.Sequential(nn.Conv2d(3, 9, 3, padding=1), nn.Softmax(dim=1)).eval()
     x = torch.randn(1, 3, 8, 10)
@@ -1306,8 +1306,6 @@ def softmax_over_channels_runs_in_every_precision_and_compile_refuses_it():
         err = float(np.abs(got - want).max())
         assert err <= bound, (precision, err, bound)
         assert float(np.abs(got.sum(axis=1) - 1).max()) <= 2e-3, precision
-    r = fovea("compile", path, "--precision", "fp32", "-o", os.path.join(d, "c"))
-    assert_clean_failure(r, "not in generated code yet")
     shutil.rmtree(d)
 
 
