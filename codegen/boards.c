@@ -237,7 +237,9 @@ fv_conv_isa fv_board_f16_isa(const fv_board *b) {
 }
 
 /* The elementwise kernels' variant for a board (ukernels.h): on x86 the widest
- * this CPU runs (the host board builds with -march=native), NEON on Arm. */
+ * this CPU runs (the host board builds with -march=native), NEON on Arm;
+ * "scalar", the portable tier, where there is none (the entry points whose
+ * portable form is the reference are then called by their _ref name). */
 const char *fv_board_uk_isa(const fv_board *b) {
   if (b && strcmp(b->arch, "x86_64")) return "neon";
   const fv_x86_tier t = b ? fv_board_x86_tier(b) : FV_X86_HOST;

@@ -111,7 +111,7 @@ static void emit_band_eltwise(emitter *e, int ni, const fv_tile_chain *ch) {
   const fv_tensor *xt = &g->tensors[n->inputs[0]], *yt = &g->tensors[n->outputs[0]];
   const int sa = a.step ? 1 : 0, sb = b.step ? 1 : 0;
   if (n->op == FV_OP_SANITIZE) {
-    fprintf(c, "        fv_sanitize_f32_%s(%s, count, %s);\n", e->uk_isa, ap, yp);
+    fprintf(c, "        fv_sanitize_f32_%s(%s, count, %s);\n", fv_emit_uk_ref_isa(e), ap, yp);
     e->used |= K_UK_SANITIZE;
   } else if (n->op == FV_OP_CONVERT || n->op == FV_OP_IDENTITY) {
     if (n->op == FV_OP_IDENTITY) fprintf(c, "        memcpy(%s, %s, count * %d);\n", yp, ap, fv_emit_elem_bytes(yt->storage));

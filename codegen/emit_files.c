@@ -11,11 +11,14 @@
 #include "emit.h"
 #include "emit_internal.h"
 
-static const struct { unsigned family; const char *op; } uk_files[] = {
-    {K_UK_REQUANT, "requantize_s8"}, {K_UK_ADD, "add_s8"},         {K_UK_QUANT, "quantize_s8"},
-    {K_UK_POOL | K_UK_POOL_ROWS, "maxpool2x2_s8"}, {K_UK_RESIZE | K_UK_RESIZE_ROWS, "resize2x_s8"},
-    {K_UK_BINARY, "binary_f32"},
-    {K_UK_SHUFFLE, "shuffle"}, {K_UK_SANITIZE, "sanitize_f32"},
+/* The kernels of ukernels.h: <op>_<isa>.c of the board's variant, and
+ * <op>_scalar.c where the op has a scalar tier of its own (scalar 1); the
+ * others' portable form is their reference, a row of kernel_manifest. */
+static const struct { unsigned family; const char *op; int scalar; } uk_files[] = {
+    {K_UK_REQUANT, "requantize_s8", 0}, {K_UK_ADD, "add_s8", 1},         {K_UK_QUANT, "quantize_s8", 0},
+    {K_UK_POOL | K_UK_POOL_ROWS, "maxpool2x2_s8", 1}, {K_UK_RESIZE | K_UK_RESIZE_ROWS, "resize2x_s8", 1},
+    {K_UK_BINARY, "binary_f32", 1},
+    {K_UK_SHUFFLE, "shuffle", 0}, {K_UK_SANITIZE, "sanitize_f32", 0},
 };
 
 /* The kernel manifest: each kernel family (enum family; a row may serve
@@ -39,14 +42,14 @@ static const struct {
     {K_POOL_F32, 0, {"pool2d_f32_ref.c"}},
     {K_POOL_S8, 0, {"pool2d_s8_ref.c"}},
     {K_RESIZE, 0, {"resize_f32_ref.c"}},
-    {K_SHUFFLE | K_UK_SHUFFLE, 0, {"shuffle_ref.c"}},  /* ukernels: the element sizes the typed copies do not take */
+    {K_SHUFFLE | K_UK_SHUFFLE, 0, {"shuffle_ref.c"}},  /* ukernels: the portable form, and the other element sizes */
     {K_COPY, 0, {"copy_ref.c"}},
     {K_BINARY_F32, 0, {"binary_f32_ref.c"}},
-    {K_UNARY_F32 | K_UK_BINARY, 0, {"unary_f32_ref.c"}},  /* ukernels: the scalar unary code's other operators */
-    {K_ELTWISE_S8, 0, {"eltwise_s8_ref.c"}},
-    {K_QUANTIZE | K_UK_QUANT, 0, {"quantize_ref.c"}},  /* ukernels: the scalar variant is the reference */
+    {K_UNARY_F32 | K_UK_BINARY, 0, {"unary_f32_ref.c"}},  /* ukernels: the portable unary form */
+    {K_ELTWISE_S8 | K_UK_REQUANT, 0, {"eltwise_s8_ref.c"}},  /* ukernels: the portable requantize and lut */
+    {K_QUANTIZE | K_UK_QUANT, 0, {"quantize_ref.c"}},  /* ukernels: the portable form */
     {K_FP16, K_QUANTIZE, {"convert_f16_ref.c"}},
-    {K_UK_SANITIZE, 0, {"sanitize_f32_ref.c"}},  /* ukernels: its scalar variant is the reference too */
+    {K_UK_SANITIZE, 0, {"sanitize_f32_ref.c"}},  /* ukernels: the portable form */
     {K_SOFTMAX, 0, {"softmax_f32_ref.c", "softmax_f32.h"}},
     {K_UK_ANY, 0, {"ukernels.h"}},
 };
@@ -155,7 +158,7 @@ fv_status fv_emit_copy_runtime(const emitter *e, const char *dir, fv_error *err)
     if (!(e->used & uk_files[i].family)) continue;
     char path[128];
     snprintf(path, sizeof path, "runtime/kernels/%s_scalar.c", uk_files[i].op);
-    st = fv_emit_copy_embedded(dir, path, err);
+    if (uk_files[i].scalar) st = fv_emit_copy_embedded(dir, path, err);
     snprintf(path, sizeof path, "runtime/kernels/%s_%s.c", uk_files[i].op, e->uk_isa);
     if (!st && strcmp(e->uk_isa, "scalar")) st = fv_emit_copy_embedded(dir, path, err);
   }

@@ -9,6 +9,7 @@
 
 #include <stdint.h>
 #include <stdio.h>
+#include <string.h>
 
 #include "../runtime/kernels/conv2d_s8.h"
 #include "../runtime/kernels/ukernels.h"
@@ -40,7 +41,7 @@ enum family {
   K_QUANTIZE = 1 << 10, K_FP16 = 1 << 11, K_CONV_S8_FAST = 1 << 12, K_CONV_F32_FAST = 1 << 13,
   K_CONV_F16_FAST = 1 << 14,
   K_CONV_VARIANTS = 1 << 15,  /* the int8 repacking and ISA variants every optimized convolution links */
-  /* the optimized kernels of runtime/kernels/ukernels.h: <op>_scalar.c and <op>_<isa>.c each */
+  /* the optimized kernels of runtime/kernels/ukernels.h: <op>_<isa>.c and the portable form each (emit_files.c) */
   K_UK_REQUANT = 1 << 16, K_UK_ADD = 1 << 17, K_UK_QUANT = 1 << 18, K_UK_POOL = 1 << 19, K_UK_RESIZE = 1 << 20,
   K_UK_BINARY = 1 << 21, K_UK_SHUFFLE = 1 << 22,
   K_UK_POOL_ROWS = 1 << 23, K_UK_RESIZE_ROWS = 1 << 24,  /* their row-view forms, called directly in a band */
@@ -49,6 +50,10 @@ enum family {
 };
 #define K_UK_DIRECT (K_UK_SHUFFLE | K_UK_POOL_ROWS | K_UK_RESIZE_ROWS | K_UK_SANITIZE)  /* not through run_uk */
 #define K_UK_ANY (K_UK_REQUANT | K_UK_ADD | K_UK_QUANT | K_UK_POOL | K_UK_RESIZE | K_UK_BINARY | K_UK_DIRECT)
+
+/* The variant suffix of an entry point whose portable form is the reference
+ * kernel (ukernels.h): the board's vector ISA, or "ref" where it has none. */
+static inline const char *fv_emit_uk_ref_isa(const emitter *e) { return strcmp(e->uk_isa, "scalar") ? e->uk_isa : "ref"; }
 
 /* fp16 tensors are binary16 bit patterns (docs/numerics.md) */
 static inline const char *fv_emit_ctype(fv_storage s) { return s == FV_STORE_S8 ? "int8_t" : s == FV_STORE_F16 ? "uint16_t" : "float"; }

@@ -293,7 +293,7 @@ static void copy_layer(emitter *e, const layer *l) {
   case FV_OP_SPACE_TO_DEPTH:
   case FV_OP_DEPTH_TO_SPACE:
     fprintf(c, "    fv_%s_%s(%s, %d, %d, %d, %d, %lld, %s, %s);\n",
-            n->op == FV_OP_SPACE_TO_DEPTH ? "space_to_depth" : "depth_to_space", n->op == FV_OP_SPACE_TO_DEPTH ? e->uk_isa : "scalar",
+            n->op == FV_OP_SPACE_TO_DEPTH ? "space_to_depth" : "depth_to_space", n->op == FV_OP_SPACE_TO_DEPTH ? fv_emit_uk_ref_isa(e) : "ref",
             n->attrs.order == FV_SHUFFLE_CRD ? "FV_SHUFFLE_CRD" : "FV_SHUFFLE_DCR", n->attrs.block, (int)l->xd[1], (int)l->xd[2],
             (int)l->xd[3], (long long)l->elem, l->x, l->y);
     e->used |= K_UK_SHUFFLE;
@@ -454,7 +454,7 @@ fv_status fv_emit_node(emitter *e, int ni, fv_error *err) {
     copy_layer(e, &l);
     break;
   case FV_OP_SANITIZE:
-    fprintf(e->c, "    fv_sanitize_f32_%s(%s, %lld, %s);\n", e->uk_isa, l.x, (long long)l.count, l.y);
+    fprintf(e->c, "    fv_sanitize_f32_%s(%s, %lld, %s);\n", fv_emit_uk_ref_isa(e), l.x, (long long)l.count, l.y);
     e->used |= K_UK_SANITIZE;
     break;
   case FV_OP_CONVERT: convert_layer(e, &l); break;

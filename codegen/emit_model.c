@@ -103,7 +103,7 @@ static fv_status emit_ukernels(const emitter *e, fv_error *err) {
       {K_UK_REQUANT, "uk_requant"}, {K_UK_ADD, "uk_add"},       {K_UK_QUANT, "uk_quant"},
       {K_UK_POOL, "uk_pool"},       {K_UK_RESIZE, "uk_resize"}, {K_UK_BINARY, "uk_binary"},
   };
-  const fv_template_var vars[] = {{"ISA", e->uk_isa}, {NULL, NULL}};
+  const fv_template_var vars[] = {{"ISA", e->uk_isa}, {"REF_ISA", fv_emit_uk_ref_isa(e)}, {NULL, NULL}};
   fv_status st = put(e, "uk_head", NULL, err);
   for (size_t i = 0; !st && i < sizeof cases / sizeof cases[0]; i++)
     if (e->used & cases[i].family) st = put(e, cases[i].section, vars, err);
@@ -189,10 +189,10 @@ static fv_status emit_input_copies(const emitter *e, int *ins, int *nin, fv_erro
       fv_tensor_dims4(&g->tensors[t], d);
       fprintf(c, "    fv_window_gather(&model_frame, %lld, inputs[%d], (float *)(%s));  /* %s */\n", (long long)(d[0] * d[1]),
               k++, expr, g->tensors[t].name);
-      fprintf(c, "    fv_sanitize_f32_%s((const float *)(%s), %lld, (float *)(%s));\n", e->uk_isa, expr,
+      fprintf(c, "    fv_sanitize_f32_%s((const float *)(%s), %lld, (float *)(%s));\n", fv_emit_uk_ref_isa(e), expr,
               (long long)fv_tensor_count(&g->tensors[t]), expr);
     } else {
-      fprintf(c, "    fv_sanitize_f32_%s(inputs[%d], %lld, (float *)(%s));  /* %s */\n", e->uk_isa, k++,
+      fprintf(c, "    fv_sanitize_f32_%s(inputs[%d], %lld, (float *)(%s));  /* %s */\n", fv_emit_uk_ref_isa(e), k++,
               (long long)fv_tensor_count(&g->tensors[t]), expr, g->tensors[t].name);
     }
   }

@@ -4,7 +4,7 @@
 # (boards/*.mk), tiled and --untiled, with two builds of fovea, and compares
 # each output directory file by file.
 #
-#   scripts/check_generated_identical.sh [--runtime-copies] BASE_ROOT NEW_ROOT
+#   scripts/check_generated_identical.sh [--runtime-copies] [--renames FILE] BASE_ROOT NEW_ROOT
 #
 # BASE_ROOT and NEW_ROOT are two source trees, each with its build/host/fovea
 # (e.g. a `git archive main` extract, built, and this worktree).  Each fovea
@@ -19,11 +19,24 @@
 # their own tree's source, so a refactor that edits runtime sources on purpose
 # still proves that the generator wrote the same model.c, model.h, weights.c,
 # weights.h and Makefile; the runtime files that differ are listed.
-# FV_CHECK_SIZE (default 64x48) is the frame size.  Exit 0 when identical.
+# With --renames FILE (lines `OLD NEW`: a kernel function renamed on purpose,
+# # comments allowed), the base's generated files have each whole word OLD
+# replaced by NEW before the comparison, so a rename proves itself the only
+# change; the configurations it was needed for are counted.
+# FV_CHECK_SIZE (default 64x48) is the frame size; FV_CHECK_MODELS and
+# FV_CHECK_BOARDS (names, space-separated) narrow the run, e.g. to split it
+# over several processes.  Exit 0 when identical.
 set -eu
-copies=0
-if [ "${1:-}" = "--runtime-copies" ]; then copies=1; shift; fi
-[ $# -eq 2 ] || { echo "usage: $0 [--runtime-copies] BASE_ROOT NEW_ROOT" >&2; exit 2; }
+copies=0 renames=
+while [ $# -gt 2 ]; do
+  case $1 in
+  --runtime-copies) copies=1; shift ;;
+  --renames) renames=$(cd "$(dirname "$2")" && pwd)/$(basename "$2"); shift 2 ;;
+  *) break ;;
+  esac
+done
+[ $# -eq 2 ] || { echo "usage: $0 [--runtime-copies] [--renames FILE] BASE_ROOT NEW_ROOT" >&2; exit 2; }
+[ -z "$renames" ] || [ -r "$renames" ] || { echo "$renames: cannot read" >&2; exit 2; }
 base=$(cd "$1" && pwd) new=$(cd "$2" && pwd)
 for r in "$base" "$new"; do
   [ -x "$r/build/host/fovea" ] || { echo "$r/build/host/fovea: not built" >&2; exit 2; }
@@ -31,8 +44,23 @@ done
 size=${FV_CHECK_SIZE:-64x48}
 work=$(mktemp -d "${TMPDIR:-/tmp}/fv_identical.XXXXXX")
 trap 'rm -rf "$work"' EXIT
-boards=$(cd "$new/boards" && ls *.mk | sed 's/\.mk$//')
-models=$(cd "$new/models" && ls *.onnx | sed 's/\.onnx$//')
+boards=${FV_CHECK_BOARDS:-$(cd "$new/boards" && ls *.mk | sed 's/\.mk$//')}
+models=${FV_CHECK_MODELS:-$(cd "$new/models" && ls *.onnx | sed 's/\.onnx$//')}
+
+# the sed script of --renames: s/\<OLD\>/NEW/g per line
+rename_script=
+if [ -n "$renames" ]; then
+  rename_script=$(grep -v '^ *#' "$renames" | awk 'NF == 2 { printf "s/\\<%s\\>/%s/g;", $1, $2 }')
+fi
+# applies it to the generated files of $1 (not the runtime copies); 0 when one changed
+apply_renames() {
+  changed=1
+  for f in $(cd "$1" && find . -path ./fovea -prune -o -type f -print); do
+    sed "$rename_script" "$1/$f" >"$1/$f.renamed"
+    if cmp -s "$1/$f" "$1/$f.renamed"; then rm -f "$1/$f.renamed"; else mv "$1/$f.renamed" "$1/$f"; changed=0; fi
+  done
+  return $changed
+}
 
 # sha256 per file, relative paths, sorted: one manifest per output directory
 manifest() { (cd "$1" && find . -type f | LC_ALL=C sort | xargs sha256sum); }
@@ -53,7 +81,7 @@ copies_verbatim() {
   done
 }
 
-fail=0 n=0
+fail=0 n=0 nrenamed=0
 for m in $models; do
   case $m in
   deepfocus) frames="$new/tests/data/focus/view_0910*_f*.exr" ;;
@@ -89,6 +117,8 @@ for m in $models; do
           fi
           echo "DIFF  $cfg: one build fails"; cat "$work"/*.err 2>/dev/null; fail=1; continue
         fi
+        renamed=
+        if [ -n "$rename_script" ] && apply_renames "$work/base"; then renamed=" (after --renames)"; nrenamed=$((nrenamed + 1)); fi
         if [ $copies = 0 ]; then
           manifest "$work/base" >"$work/base.sum"; manifest "$work/new" >"$work/new.sum"
         else
@@ -102,7 +132,7 @@ for m in $models; do
           diff "$work/base.copies" "$work/new.copies" | sed -n 's/^[<>] [0-9a-f]* *\.\///p' >>"$work/runtime_diffs" || true
         fi
         if cmp -s "$work/base.sum" "$work/new.sum"; then
-          echo "same  $cfg $(cat "$work/new.sum" | sha256sum | cut -c1-16)"
+          echo "same  $cfg $(cat "$work/new.sum" | sha256sum | cut -c1-16)$renamed"
         else
           echo "DIFF  $cfg:"; diff "$work/base.sum" "$work/new.sum" | sed -n 's/^[<>] [0-9a-f]* *\.\//    /p' | sort -u
           fail=1
@@ -115,5 +145,6 @@ if [ $copies = 1 ] && [ -s "$work/runtime_diffs" ]; then
   echo "runtime copies that differ between the trees (each verbatim from its own tree):"
   sort -u "$work/runtime_diffs" | sed 's/^/    /'
 fi
+[ -z "$rename_script" ] || echo "--renames changed the base's generated files in $nrenamed configurations"
 echo "$n configurations, $( [ $fail = 0 ] && echo identical || echo 'NOT identical')"
 exit $fail

@@ -76,7 +76,7 @@ void fv_unary_f32_avx2(fv_activation act, const float *x, float *y, size_t n) {
   case FV_UNARY_NEG: UNARY_LOOP(FV_UNARY_NEG); break;
   default: break;
   }
-  if (i < n) fv_unary_f32_scalar(act, x + i, y + i, n - i);
+  if (i < n) fv_unary_f32_ref(act, x + i, y + i, n - i);
 }
 
 #else
@@ -84,6 +84,6 @@ void fv_unary_f32_avx2(fv_activation act, const float *x, float *y, size_t n) {
 void fv_binary_f32_avx2(fv_binary_op op, const float *a, int a_step, const float *b, int b_step, float *y, size_t n) {
   fv_binary_f32_scalar(op, a, a_step, b, b_step, y, n);
 }
-void fv_unary_f32_avx2(fv_activation act, const float *x, float *y, size_t n) { fv_unary_f32_scalar(act, x, y, n); }
+void fv_unary_f32_avx2(fv_activation act, const float *x, float *y, size_t n) { fv_unary_f32_ref(act, x, y, n); }
 
 #endif

@@ -2,7 +2,7 @@
  * one IEEE operation per lane as the reference does per element; MAX/MIN and
  * the activations by compare and select (FMAX/FMIN propagate NaNs, the
  * reference does not).  ARMv7 NEON flushes subnormals: there this is the
- * scalar code.  Bit-identical with fv_binary_f32_ref / fv_unary_f32. */
+ * portable code (binary_f32_scalar.c, fv_unary_f32_ref).  Bit-identical with fv_binary_f32_ref / fv_unary_f32. */
 #include "ukernels.h"
 
 #if defined(__ARM_NEON) && defined(__aarch64__)
@@ -71,7 +71,7 @@ void fv_unary_f32_neon(fv_activation act, const float *x, float *y, size_t n) {
   case FV_UNARY_NEG: UNARY_LOOP(FV_UNARY_NEG); break;
   default: break;
   }
-  if (i < n) fv_unary_f32_scalar(act, x + i, y + i, n - i);
+  if (i < n) fv_unary_f32_ref(act, x + i, y + i, n - i);
 }
 
 #else
@@ -79,6 +79,6 @@ void fv_unary_f32_neon(fv_activation act, const float *x, float *y, size_t n) {
 void fv_binary_f32_neon(fv_binary_op op, const float *a, int a_step, const float *b, int b_step, float *y, size_t n) {
   fv_binary_f32_scalar(op, a, a_step, b, b_step, y, n);
 }
-void fv_unary_f32_neon(fv_activation act, const float *x, float *y, size_t n) { fv_unary_f32_scalar(act, x, y, n); }
+void fv_unary_f32_neon(fv_activation act, const float *x, float *y, size_t n) { fv_unary_f32_ref(act, x, y, n); }
 
 #endif

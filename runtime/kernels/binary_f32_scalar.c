@@ -1,4 +1,4 @@
-/* fp32 elementwise operators of the input and output stages, portable C: the
+/* fp32 binary operators of the input and output stages, portable C: the
  * reference's per-element operations with the operator switch and the
  * broadcast out of the loop (bit-identical: the same IEEE operation per element). */
 #include <math.h>
@@ -29,20 +29,5 @@ void fv_binary_f32_scalar(fv_binary_op op, const float *a, int a_step, const flo
   case FV_BINARY_MAX: LOOP(u > v || isnan(u) ? u : v); break;
   case FV_BINARY_MIN: LOOP(u < v || isnan(u) ? u : v); break;
   case FV_BINARY_POW: LOOP(powf(u, v)); break;
-  }
-}
-
-void fv_unary_f32_scalar(fv_activation act, const float *x, float *y, size_t n) {
-  const float al = act.alpha, be = act.beta;
-  switch (act.op) {
-  case FV_UNARY_IDENTITY: for (size_t i = 0; i < n; i++) y[i] = x[i]; break;
-  case FV_UNARY_RELU: for (size_t i = 0; i < n; i++) y[i] = x[i] > 0.0f ? x[i] : 0.0f; break;
-  case FV_UNARY_LEAKY_RELU: for (size_t i = 0; i < n; i++) y[i] = x[i] >= 0.0f ? x[i] : x[i] * al; break;
-  case FV_UNARY_CLIP: for (size_t i = 0; i < n; i++) y[i] = x[i] < al ? al : (x[i] > be ? be : x[i]); break;
-  case FV_UNARY_ABS: for (size_t i = 0; i < n; i++) y[i] = fabsf(x[i]); break;
-  case FV_UNARY_NEG: for (size_t i = 0; i < n; i++) y[i] = -x[i]; break;
-  case FV_UNARY_LOG: for (size_t i = 0; i < n; i++) y[i] = logf(x[i]); break;
-  case FV_UNARY_EXP: for (size_t i = 0; i < n; i++) y[i] = expf(x[i]); break;
-  default: fv_unary_f32_ref(act, x, y, n); break;
   }
 }

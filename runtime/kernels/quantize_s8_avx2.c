@@ -29,7 +29,7 @@ void fv_quantize_s8_avx2(const float *x, size_t n, float scale, int32_t zp, int8
     const __m256i p = _mm256_packs_epi16(_mm256_packs_epi32(r0, r1), _mm256_packs_epi32(r2, r3));
     _mm256_storeu_si256((__m256i *)(void *)(y + i), _mm256_permutevar8x32_epi32(p, order));
   }
-  if (i < n) fv_quantize_s8_scalar(x + i, n - i, scale, zp, y + i);
+  if (i < n) fv_quantize_s8_ref(x + i, n - i, scale, zp, y + i);
 }
 
 void fv_dequantize_s8_avx2(const int8_t *x, size_t n, float scale, int32_t zp, float *y) {
@@ -40,14 +40,14 @@ void fv_dequantize_s8_avx2(const int8_t *x, size_t n, float scale, int32_t zp, f
     const __m256i q = _mm256_cvtepi8_epi32(_mm_loadl_epi64((const __m128i *)(const void *)(x + i)));
     _mm256_storeu_ps(y + i, _mm256_mul_ps(s, _mm256_cvtepi32_ps(_mm256_sub_epi32(q, z))));
   }
-  if (i < n) fv_dequantize_s8_scalar(x + i, n - i, scale, zp, y + i);
+  if (i < n) fv_dequantize_s8_ref(x + i, n - i, scale, zp, y + i);
 }
 
 #else
 
-void fv_quantize_s8_avx2(const float *x, size_t n, float scale, int32_t zp, int8_t *y) { fv_quantize_s8_scalar(x, n, scale, zp, y); }
+void fv_quantize_s8_avx2(const float *x, size_t n, float scale, int32_t zp, int8_t *y) { fv_quantize_s8_ref(x, n, scale, zp, y); }
 void fv_dequantize_s8_avx2(const int8_t *x, size_t n, float scale, int32_t zp, float *y) {
-  fv_dequantize_s8_scalar(x, n, scale, zp, y);
+  fv_dequantize_s8_ref(x, n, scale, zp, y);
 }
 
 #endif

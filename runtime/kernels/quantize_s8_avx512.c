@@ -48,9 +48,9 @@ void fv_dequantize_s8_avx512(const int8_t *x, size_t n, float scale, int32_t zp,
 
 #else
 
-void fv_quantize_s8_avx512(const float *x, size_t n, float scale, int32_t zp, int8_t *y) { fv_quantize_s8_scalar(x, n, scale, zp, y); }
+void fv_quantize_s8_avx512(const float *x, size_t n, float scale, int32_t zp, int8_t *y) { fv_quantize_s8_ref(x, n, scale, zp, y); }
 void fv_dequantize_s8_avx512(const int8_t *x, size_t n, float scale, int32_t zp, float *y) {
-  fv_dequantize_s8_scalar(x, n, scale, zp, y);
+  fv_dequantize_s8_ref(x, n, scale, zp, y);
 }
 
 #endif

@@ -1,7 +1,7 @@
 /* The float boundary conversions, NEON on AArch64 (IEEE division, FRINTZ,
  * the exact half-away test, saturating narrowing after a clamp that makes it
  * exact).  ARMv7 NEON has no division and flushes subnormals: there these are
- * the scalar code.  Bit-exact with fv_quantize_s8_ref / fv_dequantize_s8_ref. */
+ * the reference.  Bit-exact with fv_quantize_s8_ref / fv_dequantize_s8_ref. */
 #include "ukernels.h"
 
 #if defined(__ARM_NEON) && defined(__aarch64__)
@@ -26,7 +26,7 @@ void fv_quantize_s8_neon(const float *x, size_t n, float scale, int32_t zp, int8
     const int16x8_t hi = vcombine_s16(vqmovn_s32(quant4(vld1q_f32(x + i + 8), s, z)), vqmovn_s32(quant4(vld1q_f32(x + i + 12), s, z)));
     vst1q_s8(y + i, vcombine_s8(vqmovn_s16(lo), vqmovn_s16(hi)));
   }
-  if (i < n) fv_quantize_s8_scalar(x + i, n - i, scale, zp, y + i);
+  if (i < n) fv_quantize_s8_ref(x + i, n - i, scale, zp, y + i);
 }
 
 void fv_dequantize_s8_neon(const int8_t *x, size_t n, float scale, int32_t zp, float *y) {
@@ -38,14 +38,14 @@ void fv_dequantize_s8_neon(const int8_t *x, size_t n, float scale, int32_t zp, f
     vst1q_f32(y + i, vmulq_f32(s, vcvtq_f32_s32(vsubq_s32(vmovl_s16(vget_low_s16(q)), z))));
     vst1q_f32(y + i + 4, vmulq_f32(s, vcvtq_f32_s32(vsubq_s32(vmovl_s16(vget_high_s16(q)), z))));
   }
-  if (i < n) fv_dequantize_s8_scalar(x + i, n - i, scale, zp, y + i);
+  if (i < n) fv_dequantize_s8_ref(x + i, n - i, scale, zp, y + i);
 }
 
 #else
 
-void fv_quantize_s8_neon(const float *x, size_t n, float scale, int32_t zp, int8_t *y) { fv_quantize_s8_scalar(x, n, scale, zp, y); }
+void fv_quantize_s8_neon(const float *x, size_t n, float scale, int32_t zp, int8_t *y) { fv_quantize_s8_ref(x, n, scale, zp, y); }
 void fv_dequantize_s8_neon(const int8_t *x, size_t n, float scale, int32_t zp, float *y) {
-  fv_dequantize_s8_scalar(x, n, scale, zp, y);
+  fv_dequantize_s8_ref(x, n, scale, zp, y);
 }
 
 #endif

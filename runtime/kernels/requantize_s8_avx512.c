@@ -32,9 +32,9 @@ void fv_requantize_s8_avx512(const int8_t *x, size_t n, int32_t in_zp, fv_requan
 
 #else
 
-void fv_lut_s8_avx512(const int8_t table[256], const int8_t *x, int8_t *y, size_t n) { fv_lut_s8_scalar(table, x, y, n); }
+void fv_lut_s8_avx512(const int8_t table[256], const int8_t *x, int8_t *y, size_t n) { fv_lut_s8_ref(table, x, y, n); }
 void fv_requantize_s8_avx512(const int8_t *x, size_t n, int32_t in_zp, fv_requant rq, int32_t out_zp, int8_t *y) {
-  fv_requantize_s8_scalar(x, n, in_zp, rq, out_zp, y);
+  fv_requantize_s8_ref(x, n, in_zp, rq, out_zp, y);
 }
 
 #endif

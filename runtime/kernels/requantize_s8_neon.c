@@ -1,7 +1,7 @@
 /* Requantization (Concat) and table lookup, NEON.  AArch64: the 256-entry
  * table in four 64-byte tbl registers (one TBL and three TBX per 16 bytes),
  * the requantization as a table built per call.  ARMv7 (no 64-byte TBL): the
- * 32-bit form of ukernels.h on 4 int32 lanes, lookups in scalar code.
+ * 32-bit form of ukernels.h on 4 int32 lanes, lookups by the reference.
  * Bit-exact with fv_requantize_s8_ref / fv_lut_s8_ref. */
 #include "ukernels.h"
 
@@ -23,7 +23,7 @@ void fv_lut_s8_neon(const int8_t table[256], const int8_t *x, int8_t *y, size_t 
     r = vqtbx4q_s8(r, t3, u3);
     vst1q_s8(y + i, r);
   }
-  if (i < n) fv_lut_s8_scalar(table, x + i, y + i, n - i);
+  if (i < n) fv_lut_s8_ref(table, x + i, y + i, n - i);
 }
 
 void fv_requantize_s8_neon(const int8_t *x, size_t n, int32_t in_zp, fv_requant rq, int32_t out_zp, int8_t *y) {
@@ -35,7 +35,7 @@ void fv_requantize_s8_neon(const int8_t *x, size_t n, int32_t in_zp, fv_requant 
 #elif defined(__ARM_NEON)
 #include <arm_neon.h>
 
-void fv_lut_s8_neon(const int8_t table[256], const int8_t *x, int8_t *y, size_t n) { fv_lut_s8_scalar(table, x, y, n); }
+void fv_lut_s8_neon(const int8_t table[256], const int8_t *x, int8_t *y, size_t n) { fv_lut_s8_ref(table, x, y, n); }
 
 static inline int32x4_t rq4(int32x4_t q, int32x4_t zpi, int32x4_t mh, int32x4_t ml, int32x4_t rnd, int32x4_t sh,
                             int32x4_t zpo) {
@@ -46,7 +46,7 @@ static inline int32x4_t rq4(int32x4_t q, int32x4_t zpi, int32x4_t mh, int32x4_t 
 
 void fv_requantize_s8_neon(const int8_t *x, size_t n, int32_t in_zp, fv_requant rq, int32_t out_zp, int8_t *y) {
   if (!fv_rq32_ok(rq.n)) {
-    fv_requantize_s8_scalar(x, n, in_zp, rq, out_zp, y);
+    fv_requantize_s8_ref(x, n, in_zp, rq, out_zp, y);
     return;
   }
   const int32x4_t zpi = vdupq_n_s32(in_zp), mh = vdupq_n_s32(rq.m >> 16), ml = vdupq_n_s32(rq.m & 0xffff);
@@ -58,14 +58,14 @@ void fv_requantize_s8_neon(const int8_t *x, size_t n, int32_t in_zp, fv_requant 
     const int32x4_t r1 = rq4(vmovl_s16(vget_high_s16(q)), zpi, mh, ml, rnd, sh, zpo);
     vst1_s8(y + i, vqmovn_s16(vcombine_s16(vqmovn_s32(r0), vqmovn_s32(r1))));  /* saturation: the clamp */
   }
-  if (i < n) fv_requantize_s8_scalar(x + i, n - i, in_zp, rq, out_zp, y + i);
+  if (i < n) fv_requantize_s8_ref(x + i, n - i, in_zp, rq, out_zp, y + i);
 }
 
 #else
 
-void fv_lut_s8_neon(const int8_t table[256], const int8_t *x, int8_t *y, size_t n) { fv_lut_s8_scalar(table, x, y, n); }
+void fv_lut_s8_neon(const int8_t table[256], const int8_t *x, int8_t *y, size_t n) { fv_lut_s8_ref(table, x, y, n); }
 void fv_requantize_s8_neon(const int8_t *x, size_t n, int32_t in_zp, fv_requant rq, int32_t out_zp, int8_t *y) {
-  fv_requantize_s8_scalar(x, n, in_zp, rq, out_zp, y);
+  fv_requantize_s8_ref(x, n, in_zp, rq, out_zp, y);
 }
 
 #endif

@@ -23,12 +23,12 @@ size_t fv_sanitize_f32_avx2(const float *x, size_t n, float *y) {
     _mm256_storeu_ps(y + i, a);
     _mm256_storeu_ps(y + i + 8, b);
   }
-  if (i < n) changed += fv_sanitize_f32_scalar(x + i, n - i, y + i);
+  if (i < n) changed += fv_sanitize_f32_ref(x + i, n - i, y + i);
   return changed;
 }
 
 #else
 
-size_t fv_sanitize_f32_avx2(const float *x, size_t n, float *y) { return fv_sanitize_f32_scalar(x, n, y); }
+size_t fv_sanitize_f32_avx2(const float *x, size_t n, float *y) { return fv_sanitize_f32_ref(x, n, y); }
 
 #endif

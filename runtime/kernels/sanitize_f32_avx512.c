@@ -20,12 +20,12 @@ size_t fv_sanitize_f32_avx512(const float *x, size_t n, float *y) {
     _mm512_storeu_ps(y + i, a);
     _mm512_storeu_ps(y + i + 16, b);
   }
-  if (i < n) changed += fv_sanitize_f32_scalar(x + i, n - i, y + i);
+  if (i < n) changed += fv_sanitize_f32_ref(x + i, n - i, y + i);
   return changed;
 }
 
 #else
 
-size_t fv_sanitize_f32_avx512(const float *x, size_t n, float *y) { return fv_sanitize_f32_scalar(x, n, y); }
+size_t fv_sanitize_f32_avx512(const float *x, size_t n, float *y) { return fv_sanitize_f32_ref(x, n, y); }
 
 #endif

@@ -27,12 +27,12 @@ size_t fv_sanitize_f32_neon(const float *x, size_t n, float *y) {
     vst1q_u32(c, count);
     changed += (size_t)c[0] + c[1] + c[2] + c[3];
   }
-  if (i < n) changed += fv_sanitize_f32_scalar(x + i, n - i, y + i);
+  if (i < n) changed += fv_sanitize_f32_ref(x + i, n - i, y + i);
   return changed;
 }
 
 #else
 
-size_t fv_sanitize_f32_neon(const float *x, size_t n, float *y) { return fv_sanitize_f32_scalar(x, n, y); }
+size_t fv_sanitize_f32_neon(const float *x, size_t n, float *y) { return fv_sanitize_f32_ref(x, n, y); }
 
 #endif

@@ -1,5 +1,5 @@
 /* SpaceToDepth with block 2 on 4-byte elements (DeepFocus's input stage),
- * AVX2: vshufps of two vectors and a lane permute give 8 even and 8 odd columns; other blocks, sizes and the tails: the scalar code.  Pure data
+ * AVX2: vshufps of two vectors and a lane permute give 8 even and 8 odd columns; other blocks, sizes and the tails: the reference.  Pure data
  * movement: the same bytes as fv_space_to_depth_ref. */
 #include "ukernels.h"
 
@@ -8,7 +8,7 @@
 
 void fv_space_to_depth_avx2(fv_shuffle_order order, int block, int c, int h, int w, size_t elem, const void *x, void *y) {
   if (block != 2 || elem != 4) {
-    fv_space_to_depth_scalar(order, block, c, h, w, elem, x, y);
+    fv_space_to_depth_ref(order, block, c, h, w, elem, x, y);
     return;
   }
 
@@ -38,7 +38,7 @@ void fv_space_to_depth_avx2(fv_shuffle_order order, int block, int c, int h, int
 #else
 
 void fv_space_to_depth_avx2(fv_shuffle_order order, int block, int c, int h, int w, size_t elem, const void *x, void *y) {
-  fv_space_to_depth_scalar(order, block, c, h, w, elem, x, y);
+  fv_space_to_depth_ref(order, block, c, h, w, elem, x, y);
 }
 
 #endif

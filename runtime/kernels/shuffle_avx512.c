@@ -1,5 +1,5 @@
 /* SpaceToDepth with block 2 on 4-byte elements (DeepFocus's input stage),
- * AVX-512: two vpermt2ps give 16 even and 16 odd columns; other blocks, sizes and the tails: the scalar code.  Pure data
+ * AVX-512: two vpermt2ps give 16 even and 16 odd columns; other blocks, sizes and the tails: the reference.  Pure data
  * movement: the same bytes as fv_space_to_depth_ref. */
 #include "ukernels.h"
 
@@ -8,7 +8,7 @@
 
 void fv_space_to_depth_avx512(fv_shuffle_order order, int block, int c, int h, int w, size_t elem, const void *x, void *y) {
   if (block != 2 || elem != 4) {
-    fv_space_to_depth_scalar(order, block, c, h, w, elem, x, y);
+    fv_space_to_depth_ref(order, block, c, h, w, elem, x, y);
     return;
   }
   const __m512i even = _mm512_setr_epi32(0, 2, 4, 6, 8, 10, 12, 14, 16, 18, 20, 22, 24, 26, 28, 30);
@@ -39,7 +39,7 @@ void fv_space_to_depth_avx512(fv_shuffle_order order, int block, int c, int h, i
 #else
 
 void fv_space_to_depth_avx512(fv_shuffle_order order, int block, int c, int h, int w, size_t elem, const void *x, void *y) {
-  fv_space_to_depth_scalar(order, block, c, h, w, elem, x, y);
+  fv_space_to_depth_ref(order, block, c, h, w, elem, x, y);
 }
 
 #endif

@@ -1,5 +1,5 @@
 /* SpaceToDepth with block 2 on 4-byte elements (DeepFocus's input stage),
- * NEON (AArch64 and ARMv7): vld2q splits even and odd columns, as integers; other blocks, sizes and the tails: the scalar code.  Pure data
+ * NEON (AArch64 and ARMv7): vld2q splits even and odd columns, as integers; other blocks, sizes and the tails: the reference.  Pure data
  * movement: the same bytes as fv_space_to_depth_ref. */
 #include "ukernels.h"
 
@@ -8,7 +8,7 @@
 
 void fv_space_to_depth_neon(fv_shuffle_order order, int block, int c, int h, int w, size_t elem, const void *x, void *y) {
   if (block != 2 || elem != 4) {
-    fv_space_to_depth_scalar(order, block, c, h, w, elem, x, y);
+    fv_space_to_depth_ref(order, block, c, h, w, elem, x, y);
     return;
   }
 
@@ -38,7 +38,7 @@ void fv_space_to_depth_neon(fv_shuffle_order order, int block, int c, int h, int
 #else
 
 void fv_space_to_depth_neon(fv_shuffle_order order, int block, int c, int h, int w, size_t elem, const void *x, void *y) {
-  fv_space_to_depth_scalar(order, block, c, h, w, elem, x, y);
+  fv_space_to_depth_ref(order, block, c, h, w, elem, x, y);
 }
 
 #endif

@@ -2,18 +2,26 @@
  * "Elementwise and data-movement kernels"): one file per operation and ISA,
  * XNNPACK style, named fv_<op>_<isa>.
  *
- *   scalar  portable C (every target)       <op>_scalar.c
+ *   ref     portable C (every target): the reference kernel itself
+ *           (fovea/kernels.h, <op>_ref.c) where the entry point has the
+ *           reference's signature: requantize, lut, quantize, dequantize,
+ *           unary, sanitize, space/depth_to_space
+ *   scalar  portable C (every target)       <op>_scalar.c, only for the
+ *           entry points no reference has: the flat Add and binary forms
+ *           (steps 1 or 0 in place of broadcast dims), the 2x2 max pooling
+ *           and the resize by 2; each checked against the general reference
  *   avx2    __AVX2__                        <op>_avx2.c
  *   avx512  __AVX512F__ && __AVX512BW__ (+ __AVX512VBMI__ for the table lookups)
  *                                           <op>_avx512.c
  *   neon    __ARM_NEON (int8 kernels also on ARMv7; float kernels on AArch64
  *           only: ARMv7 NEON flushes subnormals, so there the float ones are
- *           the scalar code; the sanitising clamp, only compares and
+ *           the portable code; the sanitising clamp, only compares and
  *           selects, also on ARMv7)         <op>_neon.c
  *
- * Every function exists on every target: where its file's guard fails it
- * calls the scalar variant, so a generated program needs <op>_scalar.c and the
- * one <op>_<isa>.c of its board.  Vector loops leave their tails to the scalar
+ * One portable implementation per entry point: every function exists on every
+ * target, and where its file's guard fails it calls the portable one (ref or
+ * scalar), so a generated program needs the portable file and the one
+ * <op>_<isa>.c of its board.  Vector loops leave their tails to the portable
  * code too.
  *
  * Results: int8 bit for bit the reference kernels' (fv_requantize_s8_ref,
@@ -31,17 +39,11 @@
 
 #include "fovea/kernels.h"
 
-#define FV_UKERNEL_DECL(isa)                                                                                      \
-  /* y = clamp(out_zp + requant(x - in_zp, rq), -128, 127): Concat's change of scale */                         \
-  void fv_requantize_s8_##isa(const int8_t *x, size_t n, int32_t in_zp, fv_requant rq, int32_t out_zp, int8_t *y); \
-  /* y = table[x + 128] (int8 unary operators) */                                                                \
-  void fv_lut_s8_##isa(const int8_t table[256], const int8_t *x, int8_t *y, size_t n);                           \
+/* The entry points with a scalar tier of their own (no reference has their form). */
+#define FV_UKERNEL_FLAT_DECL(isa)                                                                                 \
   /* fv_add_s8_ref on n elements; a_step/b_step 1 (a tensor) or 0 (one value, broadcast) */                    \
   void fv_add_s8_##isa(const fv_add_s8_params *p, const int8_t *a, int a_step, const int8_t *b, int b_step,       \
                        int8_t *y, size_t n);                                                                     \
-  /* fv_quantize_s8_ref / fv_dequantize_s8_ref; scale finite and > 0 */                                          \
-  void fv_quantize_s8_##isa(const float *x, size_t n, float scale, int32_t zp, int8_t *y);                      \
-  void fv_dequantize_s8_##isa(const int8_t *x, size_t n, float scale, int32_t zp, float *y);                    \
   /* max pooling, 2x2 window, stride 2, no padding, out = floor(in / 2): rows [r0, r1) of c * out_h */          \
   void fv_maxpool2x2_s8_##isa(const int8_t *x, int in_h, int in_w, int8_t *y, int out_h, int out_w, int r0,     \
                               int r1);                                                                           \
@@ -54,21 +56,32 @@
                                  int oy0, int oy1);                                                              \
   /* fv_binary_f32_ref for ADD, SUB, MUL, DIV, MAX, MIN on n elements (steps as fv_add_s8) */                  \
   void fv_binary_f32_##isa(fv_binary_op op, const float *a, int a_step, const float *b, int b_step, float *y,    \
-                           size_t n);                                                                            \
+                           size_t n);
+
+/* Every entry point, for a vector ISA; the portable form of those below is the
+ * reference kernel (fovea/kernels.h). */
+#define FV_UKERNEL_DECL(isa)                                                                                      \
+  FV_UKERNEL_FLAT_DECL(isa)                                                                                       \
+  /* y = clamp(out_zp + requant(x - in_zp, rq), -128, 127): Concat's change of scale */                         \
+  void fv_requantize_s8_##isa(const int8_t *x, size_t n, int32_t in_zp, fv_requant rq, int32_t out_zp, int8_t *y); \
+  /* y = table[x + 128] (int8 unary operators) */                                                                \
+  void fv_lut_s8_##isa(const int8_t table[256], const int8_t *x, int8_t *y, size_t n);                           \
+  /* fv_quantize_s8_ref / fv_dequantize_s8_ref; scale finite and > 0 */                                          \
+  void fv_quantize_s8_##isa(const float *x, size_t n, float scale, int32_t zp, int8_t *y);                      \
+  void fv_dequantize_s8_##isa(const int8_t *x, size_t n, float scale, int32_t zp, float *y);                    \
   /* fv_unary_f32_ref: IDENTITY, RELU, LEAKY_RELU, CLIP, ABS, NEG vectorized; the rest per element */           \
   void fv_unary_f32_##isa(fv_activation act, const float *x, float *y, size_t n);                              \
   /* fv_sanitize_f32_ref (the graph-input clamp), y == x allowed; returns the count clamped */                   \
   size_t fv_sanitize_f32_##isa(const float *x, size_t n, float *y);
 
-FV_UKERNEL_DECL(scalar)
+FV_UKERNEL_FLAT_DECL(scalar)
 FV_UKERNEL_DECL(avx2)
 FV_UKERNEL_DECL(avx512)
 FV_UKERNEL_DECL(neon)
 
-/* Pixel (un)shuffle with typed element copies (shuffle_scalar.c); SpaceToDepth by 2
- * of 4-byte elements also vectorized (shuffle_<isa>.c), the rest the scalar code */
-void fv_space_to_depth_scalar(fv_shuffle_order order, int block, int c, int h, int w, size_t elem, const void *x, void *y);
-void fv_depth_to_space_scalar(fv_shuffle_order order, int block, int c, int h, int w, size_t elem, const void *x, void *y);
+/* Pixel (un)shuffle: the reference (shuffle_ref.c, typed element copies) is the
+ * portable form; SpaceToDepth by 2 of 4-byte elements also vectorized
+ * (shuffle_<isa>.c), the rest the reference */
 void fv_space_to_depth_avx2(fv_shuffle_order order, int block, int c, int h, int w, size_t elem, const void *x, void *y);
 void fv_space_to_depth_avx512(fv_shuffle_order order, int block, int c, int h, int w, size_t elem, const void *x, void *y);
 void fv_space_to_depth_neon(fv_shuffle_order order, int block, int c, int h, int w, size_t elem, const void *x, void *y);
@@ -114,7 +127,7 @@ static inline int8_t fv_requantize_s8_entry(int32_t q, int32_t in_zp, fv_requant
 static inline int fv_binary_f32_fast_op(fv_binary_op op) { return op != FV_BINARY_POW; }
 
 /* The 32-bit form of the int8 requantizations, used by the vector kernels
- * (the scalar code is the reference's int64 arithmetic and takes any n).
+ * (the portable code is the reference's int64 arithmetic and takes any n).
  * With k = kh * 2^16 + kl (kh = k >> 16, kl in [0, 2^16)) and |d| <= 255:
  *   (d*k + 2^(n-1)) >> n  =  (d*kh + ((d*kl) >> 16) + 2^(n-17)) >> (n - 16)   for 17 <= n <= 40,
  * and for two terms (Add) the same with H = da*kah + db*kbh, L = da*kal + db*kbl;

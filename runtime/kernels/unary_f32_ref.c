@@ -23,8 +23,21 @@ float fv_unary_f32(fv_activation act, float x) {
   return x;
 }
 
+/* The switch out of the loop for the simple operators (fv_unary_f32's
+ * expressions, so the same bits); the rest per element. */
 void fv_unary_f32_ref(fv_activation act, const float *x, float *y, size_t n) {
-  for (size_t i = 0; i < n; i++) y[i] = fv_unary_f32(act, x[i]);
+  const float al = act.alpha, be = act.beta;
+  switch (act.op) {
+  case FV_UNARY_IDENTITY: for (size_t i = 0; i < n; i++) y[i] = x[i]; break;
+  case FV_UNARY_RELU: for (size_t i = 0; i < n; i++) y[i] = x[i] > 0.0f ? x[i] : 0.0f; break;
+  case FV_UNARY_LEAKY_RELU: for (size_t i = 0; i < n; i++) y[i] = x[i] >= 0.0f ? x[i] : x[i] * al; break;
+  case FV_UNARY_CLIP: for (size_t i = 0; i < n; i++) y[i] = x[i] < al ? al : (x[i] > be ? be : x[i]); break;
+  case FV_UNARY_ABS: for (size_t i = 0; i < n; i++) y[i] = fabsf(x[i]); break;
+  case FV_UNARY_NEG: for (size_t i = 0; i < n; i++) y[i] = -x[i]; break;
+  case FV_UNARY_LOG: for (size_t i = 0; i < n; i++) y[i] = logf(x[i]); break;
+  case FV_UNARY_EXP: for (size_t i = 0; i < n; i++) y[i] = expf(x[i]); break;
+  default: for (size_t i = 0; i < n; i++) y[i] = fv_unary_f32(act, x[i]); break;
+  }
 }
 
 void fv_unary_f16_ref(fv_activation act, const uint16_t *x, uint16_t *y, size_t n) {

@@ -3,7 +3,7 @@
  * documented in docs/kernels.md and docs/bench.md that this CPU cannot run.
  *
  * Compile-time dispatch (runtime/kernels/ukernels.h): an <op>_<isa> ukernel
- * whose guard fails at build time is the scalar code, so test_ukernels runs
+ * whose guard fails at build time is the portable code, so test_ukernels runs
  * real avx2/avx512/neon code exactly for the variants this build compiled.
  * The convolutions check the CPU too (fv_conv2d_*_isa_available), and
  * test_conv_kernels runs every available one, skipping the rest.
@@ -104,7 +104,7 @@ static void test_report(void **state) {
   }
   printf("isa: cpu has:%s; lacks:%s\n", has[0] ? has : " -", lacks[0] ? lacks : " -");
 #endif
-  printf("isa: ukernels executed by test_ukernels: scalar%s%s%s%s (the other variants ran the scalar code)\n",
+  printf("isa: ukernels executed by test_ukernels: portable%s%s%s%s (the other variants ran the portable code)\n",
          HAVE_UK_AVX2 ? " avx2" : "", HAVE_UK_AVX512 ? " avx512" : "", HAVE_UK_VBMI ? " avx512vbmi(lut)" : "",
          HAVE_UK_NEON ? " neon" : "");
   printf("isa: convolutions executed by test_conv_kernels: int8%s; f32%s; f16%s\n", s8, f32, f16);

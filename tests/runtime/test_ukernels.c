@@ -1,6 +1,7 @@
 /* The optimized elementwise and data-movement kernels (runtime/kernels/ukernels.h)
- * against the reference kernels, every variant compiled in (scalar, avx2,
- * avx512, neon; a variant whose ISA is missing runs the scalar code): int8
+ * against the reference kernels, every variant compiled in (the portable one:
+ * ref or scalar, ukernels.h; avx2, avx512, neon; a variant whose ISA is
+ * missing runs the portable code): int8
  * bit for bit, float bit for bit (NaN payloads and signed zeros included).
  * Random shapes with odd widths and vector tails, extreme values (the full
  * int8 range against extreme zero points, multipliers near 2^31, NaN, Inf,
@@ -37,7 +38,7 @@ static void *xmalloc(size_t n) {
 }
 
 #define NV 4
-static const char *const vname[NV] = {"scalar", "avx2", "avx512", "neon"};
+static const char *const vname[NV] = {"portable", "avx2", "avx512", "neon"};
 
 /* lengths: empty, below one vector, around every vector width, long with tails */
 static size_t rnd_len(int i) {
@@ -83,10 +84,10 @@ static fv_requant rnd_rq(int wide) {
 /* --- requantize and lookup -------------------------------------------------- */
 
 typedef void (*requant_fn)(const int8_t *, size_t, int32_t, fv_requant, int32_t, int8_t *);
-static const requant_fn requant_fns[NV] = {fv_requantize_s8_scalar, fv_requantize_s8_avx2, fv_requantize_s8_avx512,
+static const requant_fn requant_fns[NV] = {fv_requantize_s8_ref, fv_requantize_s8_avx2, fv_requantize_s8_avx512,
                                            fv_requantize_s8_neon};
 typedef void (*lut_fn)(const int8_t *, const int8_t *, int8_t *, size_t);
-static const lut_fn lut_fns[NV] = {fv_lut_s8_scalar, fv_lut_s8_avx2, fv_lut_s8_avx512, fv_lut_s8_neon};
+static const lut_fn lut_fns[NV] = {fv_lut_s8_ref, fv_lut_s8_avx2, fv_lut_s8_avx512, fv_lut_s8_neon};
 
 static void test_requantize(void **state) {
   (void)state;
@@ -171,9 +172,9 @@ static void test_add(void **state) {
 /* --- quantize / dequantize ------------------------------------------------------ */
 
 typedef void (*quant_fn)(const float *, size_t, float, int32_t, int8_t *);
-static const quant_fn quant_fns[NV] = {fv_quantize_s8_scalar, fv_quantize_s8_avx2, fv_quantize_s8_avx512, fv_quantize_s8_neon};
+static const quant_fn quant_fns[NV] = {fv_quantize_s8_ref, fv_quantize_s8_avx2, fv_quantize_s8_avx512, fv_quantize_s8_neon};
 typedef void (*dequant_fn)(const int8_t *, size_t, float, int32_t, float *);
-static const dequant_fn dequant_fns[NV] = {fv_dequantize_s8_scalar, fv_dequantize_s8_avx2, fv_dequantize_s8_avx512,
+static const dequant_fn dequant_fns[NV] = {fv_dequantize_s8_ref, fv_dequantize_s8_avx2, fv_dequantize_s8_avx512,
                                            fv_dequantize_s8_neon};
 
 static float rnd_float(float scale) {
@@ -353,7 +354,7 @@ static void test_pool_resize_rows(void **state) {
 typedef void (*binary_fn)(fv_binary_op, const float *, int, const float *, int, float *, size_t);
 static const binary_fn binary_fns[NV] = {fv_binary_f32_scalar, fv_binary_f32_avx2, fv_binary_f32_avx512, fv_binary_f32_neon};
 typedef void (*unary_fn)(fv_activation, const float *, float *, size_t);
-static const unary_fn unary_fns[NV] = {fv_unary_f32_scalar, fv_unary_f32_avx2, fv_unary_f32_avx512, fv_unary_f32_neon};
+static const unary_fn unary_fns[NV] = {fv_unary_f32_ref, fv_unary_f32_avx2, fv_unary_f32_avx512, fv_unary_f32_neon};
 
 static float rnd_special(void) {
   switch (rnd32() % 10) {
@@ -405,7 +406,7 @@ static void test_unary_f32(void **state) {
     const fv_activation act = acts[it % nacts];
     float *x = xmalloc(4 * n + 4), *want = xmalloc(4 * n + 4), *got = xmalloc(4 * n + 4);
     for (size_t i = 0; i < n; i++) x[i] = rnd_special();
-    fv_unary_f32_ref(act, x, want, n);
+    for (size_t i = 0; i < n; i++) want[i] = fv_unary_f32(act, x[i]);  /* the definition, one element at a time */
     for (int v = 0; v < NV; v++) {
       memset(got, 0x5a, 4 * n + 4);
       unary_fns[v](act, x, got, n);
@@ -419,7 +420,7 @@ static void test_unary_f32(void **state) {
 /* --- graph-input clamp ----------------------------------------------------------- */
 
 typedef size_t (*sanitize_fn)(const float *, size_t, float *);
-static const sanitize_fn sanitize_fns[NV] = {fv_sanitize_f32_scalar, fv_sanitize_f32_avx2, fv_sanitize_f32_avx512,
+static const sanitize_fn sanitize_fns[NV] = {fv_sanitize_f32_ref, fv_sanitize_f32_avx2, fv_sanitize_f32_avx512,
                                              fv_sanitize_f32_neon};
 
 /* values at and around the limit, beyond it, and the specials (NaN payloads, signalling too) */
@@ -471,9 +472,11 @@ static void test_shuffle(void **state) {
     const fv_shuffle_order order = it & 1 ? FV_SHUFFLE_CRD : FV_SHUFFLE_DCR;
     unsigned char *x = xmalloc(n), *want = xmalloc(n), *got = xmalloc(n);
     for (size_t i = 0; i < n; i++) x[i] = (unsigned char)rnd32();
-    fv_space_to_depth_ref(order, block, c, h, w, elem, x, want);
+    /* the reference's typed copies against its per-element memcpy of the row form */
+    fv_space_to_depth_rows_ref(order, block, c, h, w, elem, x, (fv_rows_view){0, h}, want, (fv_rows_view){0, h / block}, 0,
+                               h / block);
     typedef void (*s2d_fn)(fv_shuffle_order, int, int, int, int, size_t, const void *, void *);
-    static const s2d_fn s2d[NV] = {fv_space_to_depth_scalar, fv_space_to_depth_avx2, fv_space_to_depth_avx512,
+    static const s2d_fn s2d[NV] = {fv_space_to_depth_ref, fv_space_to_depth_avx2, fv_space_to_depth_avx512,
                                    fv_space_to_depth_neon};
     const size_t out = (size_t)c * block * block * (h / block) * (w / block) * elem;
     for (int v = 0; v < NV; v++) {
@@ -487,9 +490,11 @@ static void test_shuffle(void **state) {
     const size_t dn = (size_t)dc * h * w * elem;
     unsigned char *dx = xmalloc(dn), *dwant = xmalloc(dn), *dgot = xmalloc(dn);
     for (size_t i = 0; i < dn; i++) dx[i] = (unsigned char)rnd32();
-    fv_depth_to_space_ref(order, block, dc, h, w, elem, dx, dwant);
+    memset(dwant, 0x5a, dn);
+    fv_depth_to_space_rows_ref(order, block, dc, h, w, elem, dx, (fv_rows_view){0, h}, dwant, (fv_rows_view){0, h * block}, 0,
+                               h * block);
     memset(dgot, 0x5a, dn);
-    fv_depth_to_space_scalar(order, block, dc, h, w, elem, dx, dgot);
+    fv_depth_to_space_ref(order, block, dc, h, w, elem, dx, dgot);
     assert_memory_equal(dgot, dwant, dn);
     free(x), free(want), free(got), free(dx), free(dwant), free(dgot);
   }
