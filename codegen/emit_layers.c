@@ -252,6 +252,18 @@ static void resize_layer(emitter *e, const layer *l) {
   e->used |= K_RESIZE;
 }
 
+/* Float only: an int8 model keeps Softmax in float between conversions (its
+ * s8 rule is NONE), as the interpreter does. */
+static fv_status softmax_layer(emitter *e, const layer *l, fv_error *err) {
+  if (l->s8) return fv_fail(err, FV_ERR_UNSUPPORTED, "%s: node \"%s\": an int8 Softmax (it runs in float)", e->g->path, l->n->name);
+  int64_t outer, len, inner;
+  fv_node_softmax_bounds(e->g, l->n, &outer, &len, &inner);
+  fprintf(e->c, "    fv_softmax_%s_ref(%s, %lld, %lld, %lld, %s);\n", l->n->precision == FV_STORE_F16 ? "f16" : "f32", l->x,
+          (long long)outer, (long long)len, (long long)inner, l->y);
+  e->used |= K_SOFTMAX;
+  return FV_OK;
+}
+
 static fv_status concat_layer(emitter *e, const layer *l, fv_error *err) {
   const fv_graph *g = e->g;
   const fv_node *n = l->n;
@@ -293,7 +305,7 @@ static void copy_layer(emitter *e, const layer *l) {
   case FV_OP_SPACE_TO_DEPTH:
   case FV_OP_DEPTH_TO_SPACE:
     fprintf(c, "    fv_%s_%s(%s, %d, %d, %d, %d, %lld, %s, %s);\n",
-            n->op == FV_OP_SPACE_TO_DEPTH ? "space_to_depth" : "depth_to_space", n->op == FV_OP_SPACE_TO_DEPTH ? e->uk_isa : "scalar",
+            n->op == FV_OP_SPACE_TO_DEPTH ? "space_to_depth" : "depth_to_space", n->op == FV_OP_SPACE_TO_DEPTH ? fv_emit_uk_ref_isa(e) : "ref",
             n->attrs.order == FV_SHUFFLE_CRD ? "FV_SHUFFLE_CRD" : "FV_SHUFFLE_DCR", n->attrs.block, (int)l->xd[1], (int)l->xd[2],
             (int)l->xd[3], (long long)l->elem, l->x, l->y);
     e->used |= K_UK_SHUFFLE;
@@ -449,11 +461,12 @@ fv_status fv_emit_node(emitter *e, int ni, fv_error *err) {
   case FV_OP_MAXPOOL: case FV_OP_AVGPOOL: pool_layer(e, &l); break;
   case FV_OP_RESIZE: case FV_OP_UPSAMPLE: resize_layer(e, &l); break;
   case FV_OP_CONCAT: st = concat_layer(e, &l, err); break;
+  case FV_OP_SOFTMAX: st = softmax_layer(e, &l, err); break;
   case FV_OP_SPACE_TO_DEPTH: case FV_OP_DEPTH_TO_SPACE: case FV_OP_SLICE: case FV_OP_PAD: case FV_OP_IDENTITY:
     copy_layer(e, &l);
     break;
   case FV_OP_SANITIZE:
-    fprintf(e->c, "    fv_sanitize_f32_%s(%s, %lld, %s);\n", e->uk_isa, l.x, (long long)l.count, l.y);
+    fprintf(e->c, "    fv_sanitize_f32_%s(%s, %lld, %s);\n", fv_emit_uk_ref_isa(e), l.x, (long long)l.count, l.y);
     e->used |= K_UK_SANITIZE;
     break;
   case FV_OP_CONVERT: convert_layer(e, &l); break;

@@ -31,9 +31,9 @@ static fv_status emit_head(const emitter *e, fv_error *err) {
                                   {"STATE_BYTES", state}, {"LAYERS", layers}, {NULL, NULL}};
   fv_status st = put(e, "header", head, err);
   fprintf(e->c, "#include <math.h>\n#include <stdint.h>\n#include <string.h>\n\n#include \"fovea/fp16.h\"\n#include \"fovea/kernels.h\"\n"
-          "%s%s#include \"model.h\"\n#include \"weights.h\"\n\n",
+          "%s%s%s#include \"model.h\"\n#include \"weights.h\"\n\n",
           e->used & (K_CONV_S8_FAST | K_CONV_F32_FAST | K_CONV_F16_FAST) ? "#include \"conv2d_s8.h\"\n" : "",
-          e->used & K_UK_ANY ? "#include \"ukernels.h\"\n" : "");
+          e->used & K_SOFTMAX ? "#include \"softmax_f32.h\"\n" : "", e->used & K_UK_ANY ? "#include \"ukernels.h\"\n" : "");
   if (!st && o->frame) {
     char fw[16], fh[16], gw[16], gh[16];
     snprintf(fw, sizeof fw, "%d", o->frame->frame_w), snprintf(fh, sizeof fh, "%d", o->frame->frame_h);
@@ -104,7 +104,7 @@ static fv_status emit_ukernels(const emitter *e, fv_error *err) {
       {K_UK_POOL, "uk_pool"},       {K_UK_MAXPOOL, "uk_maxpool"}, {K_UK_RESIZE, "uk_resize"},
       {K_UK_BINARY, "uk_binary"},
   };
-  const fv_template_var vars[] = {{"ISA", e->uk_isa}, {NULL, NULL}};
+  const fv_template_var vars[] = {{"ISA", e->uk_isa}, {"REF_ISA", fv_emit_uk_ref_isa(e)}, {NULL, NULL}};
   fv_status st = put(e, "uk_head", NULL, err);
   if (!st && (e->used & K_UK_MAXPOOL)) st = put(e, "uk_maxpool_kind", NULL, err);
   if (!st) st = put(e, "uk_head_rest", NULL, err);
@@ -192,10 +192,10 @@ static fv_status emit_input_copies(const emitter *e, int *ins, int *nin, fv_erro
       fv_tensor_dims4(&g->tensors[t], d);
       fprintf(c, "    fv_window_gather(&model_frame, %lld, inputs[%d], (float *)(%s));  /* %s */\n", (long long)(d[0] * d[1]),
               k++, expr, g->tensors[t].name);
-      fprintf(c, "    fv_sanitize_f32_%s((const float *)(%s), %lld, (float *)(%s));\n", e->uk_isa, expr,
+      fprintf(c, "    fv_sanitize_f32_%s((const float *)(%s), %lld, (float *)(%s));\n", fv_emit_uk_ref_isa(e), expr,
               (long long)fv_tensor_count(&g->tensors[t]), expr);
     } else {
-      fprintf(c, "    fv_sanitize_f32_%s(inputs[%d], %lld, (float *)(%s));  /* %s */\n", e->uk_isa, k++,
+      fprintf(c, "    fv_sanitize_f32_%s(inputs[%d], %lld, (float *)(%s));  /* %s */\n", fv_emit_uk_ref_isa(e), k++,
               (long long)fv_tensor_count(&g->tensors[t]), expr, g->tensors[t].name);
     }
   }
