@@ -73,6 +73,7 @@ int fv_emit_band_ok(const emitter *e, const fv_node *n) {
     return n->attrs.resize_mode == FV_RESIZE_NEAREST;
   case FV_HALO_CONCAT:
     return n->attrs.axis + (4 - g->tensors[n->outputs[0]].rank) == 1;
+  case FV_HALO_APPLY: return 1;
   case FV_HALO_NONE: return 0;
   case FV_HALO_SAME: break;
   }
@@ -375,6 +376,15 @@ static fv_status emit_band_node(emitter *e, int ni, const fv_tile_chain *ch, fv_
     band_rows_kernel(e, &l);
     break;
   case FV_OP_CONCAT: band_concat(e, &l, ch); break;
+  case FV_OP_KERNEL_APPLY: {  /* x's rows with their halo, the weights' rows as the output's */
+    bview w;
+    band_view(e, ch, n, 1, &w);
+    char views[800];
+    snprintf(views, sizeof views, "%s, (fv_rows_view){%s, %lld}, %s, (fv_rows_view){%s, %lld}, %s, (fv_rows_view){%s, %lld}, r[%d], r[%d]",
+             l.x.ptr, l.x.row0, l.x.rows, w.ptr, w.row0, w.rows, l.y.ptr, l.y.row0, l.y.rows, 2 * l.k, 2 * l.k + 1);
+    fv_emit_kernel_apply(e, n, "      ", views);
+    break;
+  }
   default:
     if (l.s8 && (n->op == FV_OP_ADD || n->op == FV_OP_SUB || n->op == FV_OP_MUL || n->op == FV_OP_DIV))
       fv_emit_s8_binary_params(e, n, "      ");

@@ -45,6 +45,7 @@ enum family {
   K_UK_BINARY = 1 << 21, K_UK_SHUFFLE = 1 << 22,
   K_UK_POOL_ROWS = 1 << 23, K_UK_RESIZE_ROWS = 1 << 24,  /* their row-view forms, called directly in a band */
   K_UK_SANITIZE = 1 << 25,  /* the graph-input clamp, called directly (memory-bound: one thread streams it) */
+  K_KERNEL_APPLY = 1 << 26,  /* kernel_apply.h: references and the int8 AVX2 twin */
 };
 #define K_UK_DIRECT (K_UK_SHUFFLE | K_UK_POOL_ROWS | K_UK_RESIZE_ROWS | K_UK_SANITIZE)  /* not through run_uk */
 #define K_UK_ANY (K_UK_REQUANT | K_UK_ADD | K_UK_QUANT | K_UK_POOL | K_UK_RESIZE | K_UK_BINARY | K_UK_DIRECT)
@@ -84,6 +85,7 @@ void fv_emit_convert_f16(emitter *e, const fv_node *n, const char *indent, const
 void fv_emit_layer_comment(const emitter *e, const fv_node *n, const char *indent);
 void fv_emit_act_decl(emitter *e, const fv_node *n, const char *indent);
 void fv_emit_s8_binary_params(emitter *e, const fv_node *n, const char *indent);
+void fv_emit_kernel_apply(emitter *e, const fv_node *n, const char *indent, const char *views);
 fv_status fv_emit_node(emitter *e, int ni, fv_error *err);
 
 /* emit_model.c: model.c around the layer calls in body, and model.h */

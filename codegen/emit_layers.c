@@ -146,6 +146,22 @@ void fv_emit_s8_binary_params(emitter *e, const fv_node *n, const char *indent) 
   }
 }
 
+/* KernelApply n (kernel_apply.h): its parameters, then the row-form call on
+ * `views` ("x, xv, w, wv, y, yv, oy0, oy1"), which the layer call and the band
+ * call share.  int8 runs the AVX2 twin where the board's elementwise kernels
+ * are x86 vector ones (avx2, avx512), else the reference. */
+void fv_emit_kernel_apply(emitter *e, const fv_node *n, const char *indent, const char *views) {
+  fv_kernel_apply_params p;
+  fv_node_kernel_apply_params(e->g, n, &p);
+  fprintf(e->c, "%sstatic const fv_kernel_apply_params ka = {%d, %d, %d, %d};\n", indent, p.c, p.k, p.h, p.w);
+  if (n->precision == FV_STORE_S8) {
+    fv_emit_s8_binary_params(e, n, indent);
+    const int x86 = !strcmp(e->uk_isa, "avx2") || !strcmp(e->uk_isa, "avx512");
+    fprintf(e->c, "%sfv_kernel_apply_s8_rows_%s(&ka, &p, %s);\n", indent, x86 ? "avx2" : "ref", views);
+  } else fprintf(e->c, "%sfv_kernel_apply_%s_rows_ref(&ka, %s);\n", indent, n->precision == FV_STORE_F16 ? "f16" : "f32", views);
+  e->used |= K_KERNEL_APPLY;
+}
+
 /* A node's operands as emit_node's family emitters read them: x, b the first
  * two inputs ("" when b is absent), y the output, their dims, and the output's
  * element count and element bytes. */
@@ -445,6 +461,13 @@ fv_status fv_emit_node(emitter *e, int ni, fv_error *err) {
     e->used |= K_UK_SANITIZE;
     break;
   case FV_OP_CONVERT: convert_layer(e, &l); break;
+  case FV_OP_KERNEL_APPLY: {
+    char views[600];
+    snprintf(views, sizeof views, "%s, FV_WHOLE(%d), %s, FV_WHOLE(%d), %s, FV_WHOLE(%d), 0, %d", l.x, (int)l.xd[2], l.b,
+             (int)l.xd[2], l.y, (int)l.yd[2], (int)l.yd[2]);
+    fv_emit_kernel_apply(e, n, "    ", views);
+    break;
+  }
   case FV_OP_ADD: case FV_OP_SUB: case FV_OP_MUL: case FV_OP_DIV: case FV_OP_MAX: case FV_OP_MIN:
     l.s8 ? binary_s8_layer(e, &l) : binary_layer(e, &l);
     break;

@@ -23,7 +23,8 @@ typedef enum fv_op {
 /* The trait columns of ops.def, which describes each value. */
 typedef enum fv_op_ew { FV_EW_NONE, FV_EW_UNARY, FV_EW_BINARY, FV_EW_COPY } fv_op_ew;
 typedef enum fv_op_halo {
-  FV_HALO_NONE, FV_HALO_SAME, FV_HALO_WINDOW, FV_HALO_POOL, FV_HALO_S2D, FV_HALO_D2S, FV_HALO_RESIZE, FV_HALO_CONCAT
+  FV_HALO_NONE, FV_HALO_SAME, FV_HALO_WINDOW, FV_HALO_POOL, FV_HALO_S2D, FV_HALO_D2S, FV_HALO_RESIZE, FV_HALO_CONCAT,
+  FV_HALO_APPLY  /* input 0 through a centred k x k window (kernel[0], pads[0]), the others row for row */
 } fv_op_halo;
 typedef enum fv_op_s8_rule {
   FV_S8R_NONE,
@@ -37,11 +38,12 @@ typedef enum fv_op_s8_rule {
   FV_S8R_LUT_IF_UNARY,  /* LUT once it has one input (Pow with a constant exponent) */
   FV_S8R_PASS,          /* moves values: the output keeps the input's scale */
   FV_S8R_PASS_NEAREST,  /* PASS for nearest resampling only */
-  FV_S8R_PAD            /* PASS, and the pad value quantized */
+  FV_S8R_PAD,           /* PASS, and the pad value quantized */
+  FV_S8R_KERNEL_APPLY   /* int8 x int8 products summed in int32, one requantization */
 } fv_op_s8_rule;
 typedef enum fv_op_family {
   FV_KF_CONV, FV_KF_FOLDED, FV_KF_UNARY, FV_KF_BINARY, FV_KF_POOL, FV_KF_RESIZE, FV_KF_CONCAT, FV_KF_MOVE,
-  FV_KF_COPY, FV_KF_VIEW, FV_KF_FOLD, FV_KF_CONVERT, FV_KF_SOFTMAX
+  FV_KF_COPY, FV_KF_VIEW, FV_KF_FOLD, FV_KF_CONVERT, FV_KF_SOFTMAX, FV_KF_KERNEL_APPLY
 } fv_op_family;
 enum { FV_OPF_CORE = 1, FV_OPF_BATCH1 = 2, FV_OPF_INPLACE = 4, FV_OPF_HOST = 8 };
 

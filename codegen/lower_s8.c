@@ -278,6 +278,18 @@ static void lower_lut(const fv_graph *g, fv_node *nd) {
   }
 }
 
+/* KernelApply: acc = sum (w - zp_w)(x - zp_x), out = zp_y + requant(acc, M = s_x s_w / s_y)
+ * (docs/numerics.md).  M below 64 keeps |acc * M| below 1.84e9 < 2^31 - 2^8 for the
+ * most taps (441 * 255^2), so the vector kernels' 32-bit lanes hold the value. */
+static fv_status lower_kernel_apply(const fv_graph *g, fv_node *nd, fv_error *err) {
+  const fv_tensor *x = &g->tensors[nd->inputs[0]], *w = &g->tensors[nd->inputs[1]], *y = &g->tensors[nd->outputs[0]];
+  const double m = (double)x->q.scale * w->q.scale / y->q.scale;
+  nd->s8->mul = (fv_mul_s8_params){x->q.zero_point, w->q.zero_point, y->q.zero_point, {0, 0}, -128, 127};
+  if (!(m < 64.0) || fv_requant_from_double(m, &nd->s8->mul.rq))
+    return NODE_ERR(FV_ERR_UNSUPPORTED, "requantization multiplier out of range (x scale times weight scale over the output's: below 64)", NULL);
+  return FV_OK;
+}
+
 static int passes_qparams_through(const fv_node *nd) {
   const fv_op_s8_rule r = fv_op_traits_of(nd->op)->s8;
   return r == FV_S8R_PASS || r == FV_S8R_PASS_NEAREST || r == FV_S8R_PAD;
@@ -346,6 +358,7 @@ fv_status fv_graph_lower_s8(fv_graph *g, fv_error *err) {
     case FV_S8R_PAD: nd->s8->pad_value = quantize_value(nd->attrs.pad_value, y->q.scale, y->q.zero_point); break;
     case FV_S8R_PASS: case FV_S8R_PASS_NEAREST: break;
     case FV_S8R_LUT: case FV_S8R_LUT_IF_UNARY: lower_lut(g, nd); break;
+    case FV_S8R_KERNEL_APPLY: st = lower_kernel_apply(g, nd, err); break;
     case FV_S8R_NONE: break;  /* has_s8_rule kept it in float */
     }
     if (st) return st;

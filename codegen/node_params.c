@@ -42,3 +42,9 @@ void fv_node_softmax_bounds(const fv_graph *g, const fv_node *n, int64_t *outer,
     else *inner *= x->dims[i];
   }
 }
+
+void fv_node_kernel_apply_params(const fv_graph *g, const fv_node *n, fv_kernel_apply_params *p) {
+  int64_t xd[4];
+  fv_tensor_dims4(&g->tensors[n->inputs[0]], xd);
+  *p = (fv_kernel_apply_params){(int)xd[1], n->attrs.kernel[0], (int)xd[2], (int)xd[3]};
+}

@@ -4,6 +4,7 @@
 #ifndef FV_CODEGEN_NODE_PARAMS_H
 #define FV_CODEGEN_NODE_PARAMS_H
 
+#include "../runtime/kernels/kernel_apply.h"
 #include "ir.h"
 
 /* Conv n over its whole input and output (4-D NCHW), with its fused activation. */
@@ -21,5 +22,8 @@ void fv_node_resize_params(const fv_node *n, const int64_t xd[4], const int64_t 
  * non-negative): from opset 13 the axis alone, before it the axis and all
  * dims after it, flattened (ONNX's two definitions). */
 void fv_node_softmax_bounds(const fv_graph *g, const fv_node *n, int64_t *outer, int64_t *len, int64_t *inner);
+
+/* KernelApply n over its whole image: channels, window, rows and columns. */
+void fv_node_kernel_apply_params(const fv_graph *g, const fv_node *n, fv_kernel_apply_params *p);
 
 #endif

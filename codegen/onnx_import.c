@@ -218,6 +218,8 @@ static fv_status node_attrs(const fv_graph *g, const Onnx__NodeProto *np, fv_nod
     else if (!strcmp(k, "min") && n->op == FV_OP_CLIP) at->alpha = a->f;
     else if (!strcmp(k, "max") && n->op == FV_OP_CLIP) at->beta = a->f;
     else if (!strcmp(k, "axis")) ok = fits_int(a->i, &at->axis);
+    else if (!strcmp(k, "kernel_size") && n->op == FV_OP_KERNEL_APPLY)
+      ok = fits_int(a->i, &at->kernel[0]) && (at->kernel[1] = at->kernel[0], 1);
     else if (!strcmp(k, "fmod")) ok = a->i == 0;
     else if (!strcmp(k, "blocksize")) ok = fits_int(a->i, &at->block);
     else if (!strcmp(k, "perm")) ok = (at->num_perm = attr_ints(a, at->perm, FV_IR_MAX_RANK)) >= 0;
@@ -427,7 +429,14 @@ static fv_status import_node(fv_graph *g, const Onnx__NodeProto *np, size_t i, f
   char name[64];
   snprintf(name, sizeof name, "%s_%zu", type, i);
   const char *node_name = np->name && np->name[0] ? np->name : name;
-  fv_op op = domain[0] && strcmp(domain, "ai.onnx") ? FV_OP_COUNT : op_from_onnx(type);
+  /* the default domain by op_type; Fovea's own (ai.fovea) by its qualified name in ops.def */
+  char qualified[128];
+  snprintf(qualified, sizeof qualified, "ai.fovea.%s", type);
+  fv_op op = !strcmp(domain, "ai.fovea")              ? op_from_onnx(qualified)
+             : domain[0] && strcmp(domain, "ai.onnx") ? FV_OP_COUNT
+                                                      : op_from_onnx(type);
+  if (op != FV_OP_COUNT && (!strncmp(fv_op_name(op), "ai.fovea.", 9)) != !strcmp(domain, "ai.fovea"))
+    op = FV_OP_COUNT;  /* KernelApply without its domain is some other operator */
   if (op == FV_OP_COUNT) {
     char list[1024];
     supported_list(list, sizeof list);

@@ -5,6 +5,7 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "../runtime/kernels/kernel_apply.h"
 #include "ir.h"
 #include "shape.h"
 
@@ -677,6 +678,30 @@ static fv_status infer_softmax(fv_graph *g, fv_node *n, fv_error *err) {
   if (x->data) return NODE_FAIL(FV_ERR_UNSUPPORTED, "a constant input (not folded)");
   n->attrs.axis = axis;
   set_shape(y, x->rank, x->dims);
+  return FV_OK;
+}
+
+/* KernelApply (kernel_apply.h): x [1,C,H,W] and weights [1,k*k,H,W], both
+ * activations; k odd, 1 to FV_KERNEL_APPLY_MAX_K.  The window is kept as a
+ * stride-1 kernel with pads (k - 1) / 2, which is what the tiling reads. */
+static fv_status infer_kernel_apply(fv_graph *g, fv_node *n, fv_error *err) {
+  const fv_tensor *x = in_t(g, n, 0), *w = in_t(g, n, 1);
+  fv_attrs *at = &n->attrs;
+  const int k = at->kernel[0];
+  if (k < 1 || k > FV_KERNEL_APPLY_MAX_K || k % 2 == 0)
+    return NODE_FAIL(FV_ERR_UNSUPPORTED, "kernel_size %d (supported: odd, 1 to %d)", k, FV_KERNEL_APPLY_MAX_K);
+  if (n->num_inputs != 2 || !w) return NODE_FAIL(FV_ERR_FORMAT, "needs 2 inputs (x, weights), has %d", n->num_inputs);
+  if (x->rank != 4 || w->rank != 4) return NODE_FAIL(FV_ERR_UNSUPPORTED, "x and weights must be 4-D NCHW");
+  if (x->data || w->data) return NODE_FAIL(FV_ERR_UNSUPPORTED, "a constant input (not folded)");
+  if (w->dims[0] != x->dims[0] || w->dims[1] != (int64_t)k * k || w->dims[2] != x->dims[2] || w->dims[3] != x->dims[3])
+    return NODE_FAIL(FV_ERR_SHAPE, "weights must be [%lld, %d, %lld, %lld] for kernel_size %d (are [%lld, %lld, %lld, %lld])",
+                     (long long)x->dims[0], k * k, (long long)x->dims[2], (long long)x->dims[3], k, (long long)w->dims[0],
+                     (long long)w->dims[1], (long long)w->dims[2], (long long)w->dims[3]);
+  at->kernel[1] = k;
+  at->stride[0] = at->stride[1] = at->dilation[0] = at->dilation[1] = 1;
+  for (int i = 0; i < 4; i++) at->pads[i] = (k - 1) / 2;
+  set_shape(&g->tensors[n->outputs[0]], 4, x->dims);
+  n->macs = x->dims[1] * x->dims[2] * x->dims[3] * k * k;
   return FV_OK;
 }
 

@@ -64,6 +64,9 @@ int fv_tile_axis_local(const fv_graph *g, const fv_node *n, int axis) {
   case FV_HALO_CONCAT:
     if (n->attrs.axis == 2 + axis) return 0;
     break;
+  case FV_HALO_APPLY:  /* edge padding reads clamped rows, which a band holding its halo has */
+    if (g->tensors[n->inputs[0]].rank != 4) return 0;
+    break;
   case FV_HALO_SAME: break;
   case FV_HALO_NONE: return 0;
   }
@@ -112,6 +115,10 @@ void fv_tile_axis_map(const fv_graph *g, const fv_node *n, int k, int axis, int 
     h = (int64_t)(b - 1) * s - pt + (int64_t)d * (kh - 1) + 1;
     break;
   }
+  case FV_HALO_APPLY:  /* x through the centred window, the weights row for row */
+    l = k ? a : a - n->attrs.pads[axis];
+    h = k ? b : b + n->attrs.pads[axis];
+    break;
   case FV_HALO_S2D:
     l = (int64_t)a * n->attrs.block, h = (int64_t)b * n->attrs.block;
     break;

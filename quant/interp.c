@@ -8,6 +8,7 @@
 #include "../codegen/node_params.h"
 #include "../codegen/shape.h"
 #include "../runtime/kernels/conv2d_s8.h"
+#include "../runtime/kernels/kernel_apply.h"
 #include "../runtime/kernels/softmax_f32.h"
 #include "../runtime/kernels/ukernels.h"
 
@@ -272,6 +273,13 @@ static void run_node_f32(fv_interp *in, const fv_node *n, const float *const *in
     fv_softmax_f32_ref(x, outer, len, inner, y);
     break;
   }
+  case FV_OP_KERNEL_APPLY: {
+    fv_kernel_apply_params p;
+    fv_node_kernel_apply_params(g, n, &p);
+    const fv_rows_view all = {0, p.h};
+    fv_kernel_apply_f32_rows_ref(&p, x, all, ins[1], all, y, all, 0, p.h);
+    break;
+  }
   case FV_OP_CONCAT: {
     int64_t off = 0;
     int axis = n->attrs.axis + (4 - g->tensors[n->outputs[0]].rank);
@@ -348,6 +356,14 @@ static void run_node_s8(fv_interp *in, const fv_node *n, const int8_t *const *in
     dims_of(g, n->inputs[1], bd);
     if (n->op == FV_OP_ADD || n->op == FV_OP_SUB) fv_add_s8_ref(&s->add, ins[0], xd, ins[1], bd, y, yd);
     else fv_mul_s8_ref(&s->mul, ins[0], xd, ins[1], bd, y, yd);
+    break;
+  }
+  case FV_OP_KERNEL_APPLY: {
+    fv_kernel_apply_params p;
+    fv_node_kernel_apply_params(g, n, &p);
+    const fv_rows_view all = {0, p.h};
+    if (simd_level(in) >= 1) fv_kernel_apply_s8_rows_avx2(&p, &s->mul, ins[0], all, ins[1], all, y, all, 0, p.h);
+    else fv_kernel_apply_s8_rows_ref(&p, &s->mul, ins[0], all, ins[1], all, y, all, 0, p.h);
     break;
   }
   default: fv_lut_s8_ref(s->lut, ins[0], y, count(g, n->outputs[0])); break;

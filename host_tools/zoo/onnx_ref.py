@@ -123,6 +123,23 @@ def _s2d(x, r):
     return t.reshape(n, c * r * r, h // r, w // r)
 
 
+def _softmax(x, axis):
+    e = np.exp(x - x.max(axis=axis, keepdims=True))
+    return e / e.sum(axis=axis, keepdims=True)
+
+
+def _kernel_apply(x, w, k):
+    """ai.fovea.KernelApply (kernel_apply.py): edge padding, taps row-major."""
+    r = (k - 1) // 2
+    h, wd = x.shape[2], x.shape[3]
+    xp = np.pad(x, ((0, 0), (0, 0), (r, r), (r, r)), mode="edge").astype(np.float64)
+    y = np.zeros(x.shape, np.float64)
+    for t in range(k * k):
+        dy, dx = t // k, t % k
+        y += w[:, t:t + 1].astype(np.float64) * xp[:, :, dy:dy + h, dx:dx + wd]
+    return y
+
+
 def run(model, feeds, outputs=None):
     """Evaluates `model` (path or ModelProto) on `feeds` (name -> array).
     Returns a dict of the graph outputs (or of the names in `outputs`)."""
@@ -135,6 +152,10 @@ def run(model, feeds, outputs=None):
         a = _attrs(node)
         x = [env[i] if i else None for i in node.input]
         op = node.op_type
+        if node.domain == "ai.fovea":
+            op = "ai.fovea." + op
+        elif node.domain not in ("", "ai.onnx"):
+            raise NotImplementedError(node.domain + "." + op)
         if op == "Constant":
             y = numpy_helper.to_array(a["value"])
         elif op == "Conv":
@@ -180,6 +201,10 @@ def run(model, feeds, outputs=None):
             y = _s2d(x[0], a["blocksize"])
         elif op == "DepthToSpace":
             y = _d2s(x[0], a["blocksize"], a.get("mode", b"DCR").decode())
+        elif op == "Softmax":
+            y = _softmax(x[0], a.get("axis", -1))
+        elif op == "ai.fovea.KernelApply":
+            y = _kernel_apply(x[0], x[1], a["kernel_size"])
         elif op == "Identity":
             y = x[0]
         elif op == "Reshape":

@@ -19,6 +19,7 @@
 
 #include <cmocka.h>
 
+#include "../../runtime/kernels/kernel_apply.h"
 #include "../../runtime/kernels/ukernels.h"
 
 static uint32_t rng_state = 0x9e3779b9u;
@@ -348,6 +349,65 @@ static void test_pool_resize_rows(void **state) {
   }
 }
 
+/* --- KernelApply int8 (kernel_apply.h) ------------------------------------------ */
+
+typedef void (*kapply_fn)(const fv_kernel_apply_params *, const fv_mul_s8_params *, const int8_t *, fv_rows_view,
+                          const int8_t *, fv_rows_view, int8_t *, fv_rows_view, int, int);
+#define NKA 2
+static const kapply_fn kapply_fns[NKA] = {fv_kernel_apply_s8_rows_ref, fv_kernel_apply_s8_rows_avx2};
+static const char *const kapply_name[NKA] = {"ref", "avx2"};
+
+/* The AVX2 twin against the reference, bit for bit, over row views of a band
+ * (the x rows with their halo, clamped to the image; nothing written outside
+ * the output rows): windows 1 to 21, widths below, around and past the vector
+ * of 8 plus the 2r edge pixels, extreme zero points and multipliers up to the
+ * lowering's bound (M < 64: n >= 25). */
+static void test_kernel_apply(void **state) {
+  (void)state;
+  static const int ks[] = {1, 3, 5, 7, 9, 21};
+  for (int it = 0; it < 400; it++) {
+    const int k = it < 6 ? ks[it] : it % 23 == 0 ? 21 : 2 * rnd_range(0, 4) + 1, r = (k - 1) / 2;
+    const int c = rnd_range(1, 4), h = rnd_range(1, 12), w = it < 60 ? it % 30 + 1 : rnd_range(1, 90);
+    const int y0 = rnd_range(0, h - 1), y1 = rnd_range(y0 + 1, h);
+    const int lo = y0 - r < 0 ? 0 : y0 - r, hi = y1 + r > h ? h : y1 + r;
+    const fv_kernel_apply_params p = {c, k, h, w};
+    fv_mul_s8_params q = {it % 7 == 0 ? -128 : rnd_s8(), it % 5 == 0 ? -128 : rnd_s8(), it % 11 == 0 ? 127 : rnd_s8(),
+                     {0, 0}, -128, 127};
+    q.rq = rnd_rq(1);
+    if (q.rq.n < 25) q.rq.n = rnd_range(25, 62);
+    if (it % 9 == 0) q.out_min = rnd_range(-128, 0), q.out_max = rnd_range(q.out_min, 127);
+    const size_t nx = (size_t)c * h * w, nw = (size_t)k * k * h * w;
+    int8_t *x = xmalloc(nx), *wt = xmalloc(nw), *want = xmalloc(nx);
+    fill_s8(x, nx, it % 6 == 0), fill_s8(wt, nw, it % 4 == 0);
+    fv_kernel_apply_s8_rows_ref(&p, &q, x, (fv_rows_view){0, h}, wt, (fv_rows_view){0, h}, want, (fv_rows_view){0, h}, 0, h);
+    const fv_rows_view xv = {lo - rnd_range(0, 2), hi - lo + 3}, wv = {y0 - rnd_range(0, 1), y1 - y0 + 2},
+                       yv = {y0 - 1, y1 - y0 + 2};
+    int8_t *xb = xmalloc((size_t)c * xv.rows * w), *wb = xmalloc((size_t)k * k * wv.rows * w),
+           *yb = xmalloc((size_t)c * yv.rows * w);
+    rows_in(x, c, h, w, xv, lo, hi, xb);
+    rows_in(wt, k * k, h, w, wv, y0, y1, wb);
+    for (int v = 0; v < NKA; v++) {
+      memset(yb, 0x5a, (size_t)c * yv.rows * w);
+      kapply_fns[v](&p, &q, xb, xv, wb, wv, yb, yv, y0, y1);
+      for (int ch = 0; ch < c; ch++) {
+        const int8_t *b = yb + (size_t)ch * yv.rows * w;
+        for (int i = 0; i < w; i++) {
+          assert_int_equal(b[i], 0x5a);
+          assert_int_equal(b[(size_t)(y1 - yv.row0) * w + i], 0x5a);
+        }
+        for (size_t i = 0; i < (size_t)(y1 - y0) * w; i++)
+          if (b[(size_t)(y0 - yv.row0) * w + i] != want[((size_t)ch * h + y0) * w + i]) {
+            print_error("kernel_apply %s: k %d, %dx%dx%d, rows %d..%d: channel %d element %zu: got %d, want %d\n",
+                        kapply_name[v], k, c, h, w, y0, y1, ch, i, b[(size_t)(y0 - yv.row0) * w + i],
+                        want[((size_t)ch * h + y0) * w + i]);
+            fail();
+          }
+      }
+    }
+    free(x), free(wt), free(want), free(xb), free(wb), free(yb);
+  }
+}
+
 /* --- float elementwise -------------------------------------------------------- */
 
 typedef void (*binary_fn)(fv_binary_op, const float *, int, const float *, int, float *, size_t);
@@ -540,7 +600,7 @@ int main(void) {
   const struct CMUnitTest tests[] = {
       cmocka_unit_test(test_requantize), cmocka_unit_test(test_lut),          cmocka_unit_test(test_add),
       cmocka_unit_test(test_quantize),   cmocka_unit_test(test_maxpool),      cmocka_unit_test(test_resize2x),
-      cmocka_unit_test(test_pool_resize_rows),
+      cmocka_unit_test(test_pool_resize_rows), cmocka_unit_test(test_kernel_apply),
       cmocka_unit_test(test_binary_f32), cmocka_unit_test(test_unary_f32),    cmocka_unit_test(test_shuffle),
       cmocka_unit_test(test_sanitize),
       cmocka_unit_test(test_zero_length),
