@@ -47,7 +47,8 @@ static const struct {
     {K_QUANTIZE | K_UK_QUANT, 0, {"quantize_ref.c"}},  /* ukernels: the scalar variant is the reference */
     {K_FP16, K_QUANTIZE, {"convert_f16_ref.c"}},
     {K_UK_SANITIZE, 0, {"sanitize_f32_ref.c"}},  /* ukernels: its scalar variant is the reference too */
-    {K_KERNEL_APPLY, 0, {"kernel_apply.h", "kernel_apply_ref.c", "kernel_apply_s8_avx2.c", "conv2d_s8.h", "conv2d_s8_ymm_epilogue.h"}},
+    {K_KERNEL_APPLY, 0, {"kernel_apply.h", "kernel_apply_ref.c", "kernel_apply_s8_avx2.c", "kernel_apply_s8_neon.c",
+                         "conv2d_s8.h", "conv2d_s8_ymm_epilogue.h"}},
     {K_UK_ANY, 0, {"ukernels.h"}},
 };
 

@@ -148,16 +148,16 @@ void fv_emit_s8_binary_params(emitter *e, const fv_node *n, const char *indent) 
 
 /* KernelApply n (kernel_apply.h): its parameters, then the row-form call on
  * `views` ("x, xv, w, wv, y, yv, oy0, oy1"), which the layer call and the band
- * call share.  int8 runs the AVX2 twin where the board's elementwise kernels
- * are x86 vector ones (avx2, avx512), else the reference. */
+ * call share.  int8 runs the twin of the board's elementwise kernels: AVX2
+ * (boards with avx2 or avx512 ones), NEON, else the reference. */
 void fv_emit_kernel_apply(emitter *e, const fv_node *n, const char *indent, const char *views) {
   fv_kernel_apply_params p;
   fv_node_kernel_apply_params(e->g, n, &p);
   fprintf(e->c, "%sstatic const fv_kernel_apply_params ka = {%d, %d, %d, %d};\n", indent, p.c, p.k, p.h, p.w);
   if (n->precision == FV_STORE_S8) {
     fv_emit_s8_binary_params(e, n, indent);
-    const int x86 = !strcmp(e->uk_isa, "avx2") || !strcmp(e->uk_isa, "avx512");
-    fprintf(e->c, "%sfv_kernel_apply_s8_rows_%s(&ka, &p, %s);\n", indent, x86 ? "avx2" : "ref", views);
+    const int x86 = !strcmp(e->uk_isa, "avx2") || !strcmp(e->uk_isa, "avx512"), neon = !strcmp(e->uk_isa, "neon");
+    fprintf(e->c, "%sfv_kernel_apply_s8_rows_%s(&ka, &p, %s);\n", indent, x86 ? "avx2" : neon ? "neon" : "ref", views);
   } else fprintf(e->c, "%sfv_kernel_apply_%s_rows_ref(&ka, %s);\n", indent, n->precision == FV_STORE_F16 ? "f16" : "f32", views);
   e->used |= K_KERNEL_APPLY;
 }

@@ -41,9 +41,12 @@ void fv_kernel_apply_f16_rows_ref(const fv_kernel_apply_params *p, const uint16_
 void fv_kernel_apply_s8_rows_ref(const fv_kernel_apply_params *p, const fv_mul_s8_params *q, const int8_t *x,
                                  fv_rows_view xv, const int8_t *w, fv_rows_view wv, int8_t *y, fv_rows_view yv, int oy0,
                                  int oy1);
-/* Bit-exact twin of fv_kernel_apply_s8_rows_ref, 8 pixels per step (AVX2;
- * built without AVX2 it is the reference). */
+/* Bit-exact twins of fv_kernel_apply_s8_rows_ref, 8 pixels per step (AVX2,
+ * NEON on AArch64 and armv7; built without their ISA they are the reference). */
 void fv_kernel_apply_s8_rows_avx2(const fv_kernel_apply_params *p, const fv_mul_s8_params *q, const int8_t *x,
+                                  fv_rows_view xv, const int8_t *w, fv_rows_view wv, int8_t *y, fv_rows_view yv, int oy0,
+                                  int oy1);
+void fv_kernel_apply_s8_rows_neon(const fv_kernel_apply_params *p, const fv_mul_s8_params *q, const int8_t *x,
                                   fv_rows_view xv, const int8_t *w, fv_rows_view wv, int8_t *y, fv_rows_view yv, int oy0,
                                   int oy1);
 
@@ -62,6 +65,40 @@ static inline int32_t fv_kernel_apply_s8_acc(const fv_kernel_apply_params *p, co
     acc += (wp[(size_t)j * wplane] - q->b_zp) * (xc[(size_t)(iy - xv.row0) * p->w + ix] - q->a_zp);
   }
   return acc;
+}
+
+/* The k input rows that output row oy of channel c reads, clamped to the image. */
+static inline void fv_kernel_apply_x_rows(const fv_kernel_apply_params *p, const int8_t *x, fv_rows_view xv, int c, int oy,
+                                          const int8_t *rows[FV_KERNEL_APPLY_MAX_K]) {
+  const int r = (p->k - 1) / 2;
+  for (int dy = 0; dy < p->k; dy++)
+    rows[dy] = x + (size_t)c * xv.rows * p->w + (size_t)(fv_kernel_apply_clamp(oy + dy - r, p->h) - xv.row0) * p->w;
+}
+
+/* The reference's output at (c, oy, ox): the twins' edge pixels. */
+static inline int8_t fv_kernel_apply_s8_pixel(const fv_kernel_apply_params *p, const fv_mul_s8_params *q, const int8_t *x,
+                                              fv_rows_view xv, const int8_t *w, fv_rows_view wv, int c, int oy, int ox) {
+  return fv_requantize_clamp_s8(fv_kernel_apply_s8_acc(p, q, x, xv, w, wv, c, oy, ox), q->rq, q->out_zp, q->out_min,
+                                q->out_max);
+}
+
+/* The twins' row loop: pixels [r, end) of each output row come from the
+ * vector code `row` (end: where it stopped, a multiple of 8 past r), the rest
+ * from fv_kernel_apply_s8_pixel. */
+typedef int (*fv_kernel_apply_row_fn)(const fv_kernel_apply_params *p, const fv_mul_s8_params *q, const int8_t *x,
+                                      fv_rows_view xv, const int8_t *w, fv_rows_view wv, int8_t *yrow, int c, int oy);
+static inline void fv_kernel_apply_s8_rows_with(fv_kernel_apply_row_fn row, const fv_kernel_apply_params *p,
+                                                const fv_mul_s8_params *q, const int8_t *x, fv_rows_view xv,
+                                                const int8_t *w, fv_rows_view wv, int8_t *y, fv_rows_view yv, int oy0,
+                                                int oy1) {
+  const int r = (p->k - 1) / 2;
+  for (int c = 0; c < p->c; c++)
+    for (int oy = oy0; oy < oy1; oy++) {
+      int8_t *yrow = y + (size_t)c * yv.rows * p->w + (size_t)(oy - yv.row0) * p->w;
+      const int end = row(p, q, x, xv, w, wv, yrow, c, oy);
+      for (int ox = 0; ox < p->w; ox++)
+        if (ox < r || ox >= end) yrow[ox] = fv_kernel_apply_s8_pixel(p, q, x, xv, w, wv, c, oy, ox);
+    }
 }
 
 #endif

@@ -2,7 +2,7 @@
  * the taps in the reference's order, then the reference's requantization on
  * 64-bit products (conv2d_s8_ymm_epilogue.h).  The pixels within r of the left
  * and right edges, where taps clamp, take the reference's per-pixel sum
- * (fv_kernel_apply_s8_acc).  Bit-exact with fv_kernel_apply_s8_rows_ref: the
+ * (fv_kernel_apply_s8_pixel).  Bit-exact with fv_kernel_apply_s8_rows_ref: the
  * lowering keeps |acc * M| below 2^31 - 2^8 (M < 64, docs/numerics.md), so the
  * low 32 bits of the shifted product, plus the zero point, are the value. */
 #include "kernel_apply.h"
@@ -18,20 +18,13 @@
 
 INLINE __m256i load8(const int8_t *p) { return _mm256_cvtepi8_epi32(_mm_loadl_epi64((const __m128i *)(const void *)p)); }
 
-INLINE int8_t pixel(const fv_kernel_apply_params *p, const fv_mul_s8_params *q, const int8_t *x, fv_rows_view xv,
-                    const int8_t *w, fv_rows_view wv, int c, int oy, int ox) {
-  return fv_requantize_clamp_s8(fv_kernel_apply_s8_acc(p, q, x, xv, w, wv, c, oy, ox), q->rq, q->out_zp, q->out_min,
-                                q->out_max);
-}
-
 /* Output row oy of channel c, pixels [r, w - r) in steps of 8 where they fit. */
 static int vector_row(const fv_kernel_apply_params *p, const fv_mul_s8_params *q, const int8_t *x, fv_rows_view xv,
                       const int8_t *w, fv_rows_view wv, int8_t *yrow, int c, int oy) {
   const int k = p->k, r = (k - 1) / 2, taps = k * k;
   const size_t wplane = (size_t)wv.rows * p->w;
   const int8_t *xrow[FV_KERNEL_APPLY_MAX_K];
-  for (int dy = 0; dy < k; dy++)
-    xrow[dy] = x + (size_t)c * xv.rows * p->w + (size_t)(fv_kernel_apply_clamp(oy + dy - r, p->h) - xv.row0) * p->w;
+  fv_kernel_apply_x_rows(p, x, xv, c, oy, xrow);
   const int8_t *wrow = w + (size_t)(oy - wv.row0) * p->w;
   const __m256i zx = _mm256_set1_epi32(q->a_zp), zw = _mm256_set1_epi32(q->b_zp), zo = _mm256_set1_epi32(q->out_zp);
   const __m256i lo = _mm256_set1_epi32(q->out_min), hi = _mm256_set1_epi32(q->out_max);
@@ -56,14 +49,7 @@ static int vector_row(const fv_kernel_apply_params *p, const fv_mul_s8_params *q
 void fv_kernel_apply_s8_rows_avx2(const fv_kernel_apply_params *p, const fv_mul_s8_params *q, const int8_t *x,
                                   fv_rows_view xv, const int8_t *w, fv_rows_view wv, int8_t *y, fv_rows_view yv, int oy0,
                                   int oy1) {
-  const int r = (p->k - 1) / 2;
-  for (int c = 0; c < p->c; c++)
-    for (int oy = oy0; oy < oy1; oy++) {
-      int8_t *yrow = y + (size_t)c * yv.rows * p->w + (size_t)(oy - yv.row0) * p->w;
-      const int end = vector_row(p, q, x, xv, w, wv, yrow, c, oy);
-      for (int ox = 0; ox < p->w; ox++)
-        if (ox < r || ox >= end) yrow[ox] = pixel(p, q, x, xv, w, wv, c, oy, ox);
-    }
+  fv_kernel_apply_s8_rows_with(vector_row, p, q, x, xv, w, wv, y, yv, oy0, oy1);
 }
 
 #else

@@ -353,11 +353,12 @@ static void test_pool_resize_rows(void **state) {
 
 typedef void (*kapply_fn)(const fv_kernel_apply_params *, const fv_mul_s8_params *, const int8_t *, fv_rows_view,
                           const int8_t *, fv_rows_view, int8_t *, fv_rows_view, int, int);
-#define NKA 2
-static const kapply_fn kapply_fns[NKA] = {fv_kernel_apply_s8_rows_ref, fv_kernel_apply_s8_rows_avx2};
-static const char *const kapply_name[NKA] = {"ref", "avx2"};
+#define NKA 3
+static const kapply_fn kapply_fns[NKA] = {fv_kernel_apply_s8_rows_ref, fv_kernel_apply_s8_rows_avx2,
+                                         fv_kernel_apply_s8_rows_neon};
+static const char *const kapply_name[NKA] = {"ref", "avx2", "neon"};
 
-/* The AVX2 twin against the reference, bit for bit, over row views of a band
+/* The AVX2 and NEON twins against the reference, bit for bit, over row views of a band
  * (the x rows with their halo, clamped to the image; nothing written outside
  * the output rows): windows 1 to 21, widths below, around and past the vector
  * of 8 plus the 2r edge pixels, extreme zero points and multipliers up to the
