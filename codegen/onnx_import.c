@@ -219,7 +219,7 @@ static fv_status node_attrs(const fv_graph *g, const Onnx__NodeProto *np, fv_nod
     else if (!strcmp(k, "max") && n->op == FV_OP_CLIP) at->beta = a->f;
     else if (!strcmp(k, "axis")) ok = fits_int(a->i, &at->axis);
     else if (!strcmp(k, "kernel_size") && n->op == FV_OP_KERNEL_APPLY)
-      ok = fits_int(a->i, &at->kernel[0]) && (at->kernel[1] = at->kernel[0], 1);
+      ok = fits_int(a->i, &at->kernel[0]);  /* shape inference checks it and sets kernel[1] */
     else if (!strcmp(k, "fmod")) ok = a->i == 0;
     else if (!strcmp(k, "blocksize")) ok = fits_int(a->i, &at->block);
     else if (!strcmp(k, "perm")) ok = (at->num_perm = attr_ints(a, at->perm, FV_IR_MAX_RANK)) >= 0;
@@ -436,7 +436,7 @@ static fv_status import_node(fv_graph *g, const Onnx__NodeProto *np, size_t i, f
              : domain[0] && strcmp(domain, "ai.onnx") ? FV_OP_COUNT
                                                       : op_from_onnx(type);
   if (op != FV_OP_COUNT && (!strncmp(fv_op_name(op), "ai.fovea.", 9)) != !strcmp(domain, "ai.fovea"))
-    op = FV_OP_COUNT;  /* KernelApply without its domain is some other operator */
+    op = FV_OP_COUNT;  /* a Fovea operator outside its domain, or a standard one inside it */
   if (op == FV_OP_COUNT) {
     char list[1024];
     supported_list(list, sizeof list);

@@ -3,8 +3,10 @@ added through docs/adding-an-operator.md: the fp32 reference against an
 independent numpy sum, fp16 and int8 within their error; the export of
 host_tools/zoo/kernel_apply.py against torch and onnx_ref.py; generated code
 (int8 bit for bit with `fovea run --precision int8`, fp16 bit for bit,
-untiled and in bands of 1 and 3 rows, on the host and host-avx2 boards);
-one-line refusals.  Small frames: seconds."""
+untiled and in bands of 1 and 3 rows, on the host and host-avx2 boards and
+on a53 under qemu);
+one-line refusals.  Small frames; the 5 builds of generated code take about a
+minute of CPU."""
 import glob
 import os
 import shutil
@@ -206,8 +208,8 @@ def assert_bit_equal(out, ref, what):
 def generated_code_equals_the_interpreter_bit_for_bit():
     """int8 (the AVX2 twin in generated code and in the interpreter) untiled and
     in bands of 1 and 3 rows (KernelApply inside a fused chain, its halo
-    (k - 1) / 2 recomputed), on the host and host-avx2 boards; fp16 in bands of
-    2 rows.  Other windows and widths: test_ukernels (twin against reference)."""
+    (k - 1) / 2 recomputed), on the host and host-avx2 boards, and the NEON twin
+    on a53 under qemu; fp16 in bands of 2 rows.  Other windows and widths: test_ukernels (twin against reference)."""
     h, w = 11, 21  # 21: one vector of 8 plus edge pixels for k = 5
     frames = os.path.join(TMP, "cg_frames")
     rng = np.random.default_rng(18)
@@ -218,9 +220,13 @@ def generated_code_equals_the_interpreter_bit_for_bit():
     codegen_model(model, k, h, w)
     q = os.path.join(TMP, f"cg{k}.fvq")
     ok(fovea("calibrate", model, "--frames", glob_, "-o", q))
-    # each build compiles the kernels: 4 builds keep the test near a minute on a loaded 2-core machine
+    # each build compiles the kernels: 5 builds keep the test near a minute on a loaded 2-core machine
     cases = {"int8": [("host", ["--untiled"]), ("host", ["--band-rows", "1"]), ("host-avx2", ["--band-rows", "3"])],
              "fp16": [("host", ["--band-rows", "2"])]}
+    if shutil.which("aarch64-linux-gnu-gcc") and shutil.which("qemu-aarch64"):  # the NEON twin
+        cases["int8"].append(("a53", ["--band-rows", "3"]))
+    else:
+        fvtest.skipped("aarch64-linux-gnu-gcc or qemu-aarch64 missing: the NEON twin in generated code")
     for precision, configs in cases.items():
         ref = os.path.join(TMP, f"ref_{k}_{precision}")
         qp = ["--qparams", q] if precision == "int8" else []
@@ -231,12 +237,15 @@ def generated_code_equals_the_interpreter_bit_for_bit():
             chains = int(r.stdout.split(" fused chain")[0].rsplit(" ", 1)[1])
             assert (chains == 0) == (extra == ["--untiled"]), (board, extra, r.stdout)
             src = open(os.path.join(d, "model.c")).read()
-            want_call = "fv_kernel_apply_s8_rows_avx2" if precision == "int8" else "fv_kernel_apply_f16_rows_ref"
+            twin = "neon" if board == "a53" else "avx2"
+            want_call = f"fv_kernel_apply_s8_rows_{twin}" if precision == "int8" else "fv_kernel_apply_f16_rows_ref"
             assert want_call in src, (board, precision)
             binary = "model_run_poison" if extra == ["--band-rows", "1"] else "model_run"
-            sh(["make", "-s", "-C", d, binary])
+            cross = ["CROSS_COMPILE=aarch64-linux-gnu-"] if board == "a53" else []
+            sh(["make", "-s", "-C", d, *cross, binary])
             out = os.path.join(d, "out")
-            sh([os.path.join(d, binary), "--frames", glob_, "--out", out])
+            qemu = ["qemu-aarch64", "-cpu", "cortex-a53", "-L", "/usr/aarch64-linux-gnu"] if board == "a53" else []
+            sh(qemu + [os.path.join(d, binary), "--frames", glob_, "--out", out])
             assert_bit_equal(out, ref, f"k {k} {precision} {board} {' '.join(extra)} ({chains} chains)")
             shutil.rmtree(d)
 
