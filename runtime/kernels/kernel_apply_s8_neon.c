@@ -45,18 +45,14 @@ static int vector_row(const fv_kernel_apply_params *p, const fv_mul_s8_params *q
   return ox;
 }
 
-void fv_kernel_apply_s8_rows_neon(const fv_kernel_apply_params *p, const fv_mul_s8_params *q, const int8_t *x,
-                                  fv_rows_view xv, const int8_t *w, fv_rows_view wv, int8_t *y, fv_rows_view yv, int oy0,
-                                  int oy1) {
-  fv_kernel_apply_s8_rows_with(vector_row, p, q, x, xv, w, wv, y, yv, oy0, oy1);
-}
-
-#else
-
-void fv_kernel_apply_s8_rows_neon(const fv_kernel_apply_params *p, const fv_mul_s8_params *q, const int8_t *x,
-                                  fv_rows_view xv, const int8_t *w, fv_rows_view wv, int8_t *y, fv_rows_view yv, int oy0,
-                                  int oy1) {
-  fv_kernel_apply_s8_rows_ref(p, q, x, xv, w, wv, y, yv, oy0, oy1);
-}
-
 #endif
+
+void fv_kernel_apply_s8_rows_neon(const fv_kernel_apply_params *p, const fv_mul_s8_params *q, const int8_t *x,
+                                  fv_rows_view xv, const int8_t *w, fv_rows_view wv, int8_t *y, fv_rows_view yv, int oy0,
+                                  int oy1) {
+#if defined(__ARM_NEON)
+  fv_kernel_apply_s8_rows_with(vector_row, p, q, x, xv, w, wv, y, yv, oy0, oy1);
+#else  /* built without the ISA: the reference */
+  fv_kernel_apply_s8_rows_ref(p, q, x, xv, w, wv, y, yv, oy0, oy1);
+#endif
+}

@@ -242,7 +242,7 @@ def generated_code_equals_the_interpreter_bit_for_bit():
             assert want_call in src, (board, precision)
             binary = "model_run_poison" if extra == ["--band-rows", "1"] else "model_run"
             cross = ["CROSS_COMPILE=aarch64-linux-gnu-"] if board == "a53" else []
-            sh(["make", "-s", "-C", d, *cross, binary])
+            sh(["make", "-s", "-j2", "-C", d, *cross, binary])
             out = os.path.join(d, "out")
             qemu = ["qemu-aarch64", "-cpu", "cortex-a53", "-L", "/usr/aarch64-linux-gnu"] if board == "a53" else []
             sh(qemu + [os.path.join(d, binary), "--frames", glob_, "--out", out])
