@@ -49,6 +49,7 @@ static const struct {
     {K_UK_SANITIZE, 0, {"sanitize_f32_ref.c"}},  /* ukernels: its scalar variant is the reference too */
     {K_KERNEL_APPLY, 0, {"kernel_apply.h", "kernel_apply_ref.c", "kernel_apply_s8_avx2.c", "kernel_apply_s8_neon.c",
                          "conv2d_s8.h", "conv2d_s8_ymm_epilogue.h"}},
+    {K_SOFTMAX, 0, {"softmax_f32.h", "softmax_f32_ref.c"}},
     {K_UK_ANY, 0, {"ukernels.h"}},
 };
 

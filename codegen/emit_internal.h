@@ -46,6 +46,7 @@ enum family {
   K_UK_POOL_ROWS = 1 << 23, K_UK_RESIZE_ROWS = 1 << 24,  /* their row-view forms, called directly in a band */
   K_UK_SANITIZE = 1 << 25,  /* the graph-input clamp, called directly (memory-bound: one thread streams it) */
   K_KERNEL_APPLY = 1 << 26,  /* kernel_apply.h: its references and int8 twins */
+  K_SOFTMAX = 1 << 27,       /* softmax_f32.h */
 };
 #define K_UK_DIRECT (K_UK_SHUFFLE | K_UK_POOL_ROWS | K_UK_RESIZE_ROWS | K_UK_SANITIZE)  /* not through run_uk */
 #define K_UK_ANY (K_UK_REQUANT | K_UK_ADD | K_UK_QUANT | K_UK_POOL | K_UK_RESIZE | K_UK_BINARY | K_UK_DIRECT)

@@ -461,6 +461,14 @@ fv_status fv_emit_node(emitter *e, int ni, fv_error *err) {
     e->used |= K_UK_SANITIZE;
     break;
   case FV_OP_CONVERT: convert_layer(e, &l); break;
+  case FV_OP_SOFTMAX: {  /* in float in an int8 model (ops.def), between conversions */
+    int64_t outer, len, inner;
+    fv_node_softmax_bounds(g, n, &outer, &len, &inner);
+    fprintf(e->c, "    fv_softmax_%s_ref(%s, %lld, %lld, %lld, %s);\n", n->precision == FV_STORE_F16 ? "f16" : "f32", l.x,
+            (long long)outer, (long long)len, (long long)inner, l.y);
+    e->used |= K_SOFTMAX;
+    break;
+  }
   case FV_OP_KERNEL_APPLY: {
     char views[600];
     snprintf(views, sizeof views, "%s, FV_WHOLE(%d), %s, FV_WHOLE(%d), %s, FV_WHOLE(%d), 0, %d", l.x, (int)l.xd[2], l.b,

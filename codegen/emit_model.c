@@ -31,9 +31,10 @@ static fv_status emit_head(const emitter *e, fv_error *err) {
                                   {"STATE_BYTES", state}, {"LAYERS", layers}, {NULL, NULL}};
   fv_status st = put(e, "header", head, err);
   fprintf(e->c, "#include <math.h>\n#include <stdint.h>\n#include <string.h>\n\n#include \"fovea/fp16.h\"\n#include \"fovea/kernels.h\"\n"
-          "%s%s%s#include \"model.h\"\n#include \"weights.h\"\n\n",
+          "%s%s%s%s#include \"model.h\"\n#include \"weights.h\"\n\n",
           e->used & (K_CONV_S8_FAST | K_CONV_F32_FAST | K_CONV_F16_FAST) ? "#include \"conv2d_s8.h\"\n" : "",
-          e->used & K_KERNEL_APPLY ? "#include \"kernel_apply.h\"\n" : "", e->used & K_UK_ANY ? "#include \"ukernels.h\"\n" : "");
+          e->used & K_KERNEL_APPLY ? "#include \"kernel_apply.h\"\n" : "", e->used & K_SOFTMAX ? "#include \"softmax_f32.h\"\n" : "",
+          e->used & K_UK_ANY ? "#include \"ukernels.h\"\n" : "");
   if (!st && o->frame) {
     char fw[16], fh[16], gw[16], gh[16];
     snprintf(fw, sizeof fw, "%d", o->frame->frame_w), snprintf(fh, sizeof fh, "%d", o->frame->frame_h);

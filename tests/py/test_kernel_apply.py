@@ -2,7 +2,8 @@
 added through docs/adding-an-operator.md: the fp32 reference against an
 independent numpy sum, fp16 and int8 within their error; the export of
 host_tools/zoo/kernel_apply.py against torch and onnx_ref.py; generated code
-(int8 bit for bit with `fovea run --precision int8`, fp16 bit for bit,
+(Softmax -> KernelApply; int8 bit for bit with `fovea run --precision int8`,
+fp16 bit for bit,
 untiled and in bands of 1 and 3 rows, on the host and host-avx2 boards and
 on a53 under qemu);
 one-line refusals.  Small frames; the 5 builds of generated code take about a
@@ -175,15 +176,16 @@ def torch_export_is_one_node_that_fovea_and_onnx_ref_run():
 
 
 def codegen_model(path, k, h, w):
-    """Conv -> Sigmoid (the weights; Softmax is not in generated code yet) ->
-    KernelApply -> Conv: a chain whose bands need KernelApply's halo."""
+    """Conv -> Softmax over the channels (the weights) -> KernelApply -> Conv:
+    the kernel-predicting output, in a chain whose bands need KernelApply's
+    halo (Softmax runs in float in an int8 model, outside bands)."""
     rng = np.random.default_rng(k)
     init = [numpy_helper.from_array((rng.standard_normal((k * k, 4, 3, 3)) * 0.3).astype(np.float32), "wc"),
             numpy_helper.from_array((rng.standard_normal(k * k) * 0.1).astype(np.float32), "bc"),
             numpy_helper.from_array((rng.standard_normal((3, 3, 3, 3)) * 0.3).astype(np.float32), "wo")]
     g = helper.make_graph(
         [helper.make_node("Conv", ["feat", "wc", "bc"], ["logits"], pads=[1, 1, 1, 1], name="conv_weights"),
-         helper.make_node("Sigmoid", ["logits"], ["weights"], name="sigmoid"),
+         helper.make_node("Softmax", ["logits"], ["weights"], axis=1, name="softmax"),
          helper.make_node("KernelApply", ["x", "weights"], ["filtered"], domain="ai.fovea", kernel_size=k, name="apply"),
          helper.make_node("Conv", ["filtered", "wo"], ["y"], pads=[1, 1, 1, 1], name="conv_out")],
         "kapply_codegen",
@@ -219,7 +221,7 @@ def generated_code_equals_the_interpreter_bit_for_bit():
     model = os.path.join(TMP, f"cg{k}.onnx")
     codegen_model(model, k, h, w)
     q = os.path.join(TMP, f"cg{k}.fvq")
-    ok(fovea("calibrate", model, "--frames", glob_, "-o", q))
+    ok(fovea("calibrate", model, "--frames", glob_, "--method", "minmax", "-o", q))
     # each build compiles the kernels: 5 builds keep the test near a minute on a loaded 2-core machine
     cases = {"int8": [("host", ["--untiled"]), ("host", ["--band-rows", "1"]), ("host-avx2", ["--band-rows", "3"])],
              "fp16": [("host", ["--band-rows", "2"])]}
@@ -239,7 +241,8 @@ def generated_code_equals_the_interpreter_bit_for_bit():
             src = open(os.path.join(d, "model.c")).read()
             twin = "neon" if board == "a53" else "avx2"
             want_call = f"fv_kernel_apply_s8_rows_{twin}" if precision == "int8" else "fv_kernel_apply_f16_rows_ref"
-            assert want_call in src, (board, precision)
+            softmax_call = "fv_softmax_f16_ref" if precision == "fp16" else "fv_softmax_f32_ref"
+            assert want_call in src and softmax_call in src, (board, precision)
             binary = "model_run_poison" if extra == ["--band-rows", "1"] else "model_run"
             cross = ["CROSS_COMPILE=aarch64-linux-gnu-"] if board == "a53" else []
             sh(["make", "-s", "-j2", "-C", d, *cross, binary])

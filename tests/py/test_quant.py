@@ -1280,11 +1280,12 @@ def long_recurrent_int8_run_stays_bounded():
 
 
 @test
-def softmax_over_channels_runs_in_every_precision_and_compile_refuses_it():
+def softmax_over_channels_runs_in_every_precision_and_compiles():
     """Softmax over the channels (issue 14's per-pixel filter weights), added
     through docs/adding-an-operator.md: fp32, fp16 and int8 (where it stays in
     float between conversions) against torch, each pixel's weights summing to
-    one; `fovea compile` refuses it in one line until emit.c has its call."""
+    one; `fovea compile` writes its call (generated code against the
+    interpreter, bit for bit: tests/py/test_kernel_apply.py)."""
     torch.manual_seed(5)
     net = nn.Sequential(nn.Conv2d(3, 9, 3, padding=1), nn.Softmax(dim=1)).eval()
     x = torch.randn(1, 3, 8, 10)
@@ -1306,8 +1307,10 @@ def softmax_over_channels_runs_in_every_precision_and_compile_refuses_it():
         err = float(np.abs(got - want).max())
         assert err <= bound, (precision, err, bound)
         assert float(np.abs(got.sum(axis=1) - 1).max()) <= 2e-3, precision
-    r = fovea("compile", path, "--precision", "fp32", "-o", os.path.join(d, "c"))
-    assert_clean_failure(r, "not in generated code yet")
+    # the last node: the float output stage in every precision (docs/numerics.md)
+    for precision, qp in [("fp32", []), ("fp16", []), ("int8", ["--qparams", q])]:
+        ok(fovea("compile", path, "--precision", precision, *qp, "-o", os.path.join(d, "c_" + precision)))
+        assert "fv_softmax_f32_ref(" in open(os.path.join(d, "c_" + precision, "model.c")).read(), precision
     shutil.rmtree(d)
 
 
