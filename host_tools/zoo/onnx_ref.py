@@ -202,7 +202,7 @@ def run(model, feeds, outputs=None):
         elif op == "DepthToSpace":
             y = _d2s(x[0], a["blocksize"], a.get("mode", b"DCR").decode())
         elif op == "Softmax":
-            y = _softmax(x[0], a.get("axis", -1))
+            y = _softmax(x[0], a.get("axis", -1))  # opset 13 (the zoo's): one axis, default -1
         elif op == "ai.fovea.KernelApply":
             y = _kernel_apply(x[0], x[1], a["kernel_size"])
         elif op == "Identity":
