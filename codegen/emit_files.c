@@ -53,6 +53,8 @@ static const struct {
     {K_UK_SANITIZE, 0, {"sanitize_f32_ref.c"}},  /* ukernels: the portable form */
     {K_UK_MAXPOOL, 0, {"maxpool_s8.h"}},  /* the driver every maxpool_s8_<isa>.c inlines */
     {K_SOFTMAX, 0, {"softmax_f32_ref.c", "softmax_f32.h"}},
+    {K_KERNEL_APPLY, 0, {"kernel_apply.h", "kernel_apply_ref.c", "kernel_apply_s8_avx2.c", "kernel_apply_s8_neon.c",
+                         "conv2d_s8.h", "conv2d_s8_ymm_epilogue.h"}},
     {K_UK_ANY, 0, {"ukernels.h"}},
 };
 

@@ -48,6 +48,7 @@ enum family {
   K_UK_SANITIZE = 1 << 25,  /* the graph-input clamp, called directly (memory-bound: one thread streams it) */
   K_UK_MAXPOOL = 1 << 26,   /* int8 max pooling of any other window (maxpool_s8.h) */
   K_SOFTMAX = 1 << 27,
+  K_KERNEL_APPLY = 1 << 28,  /* kernel_apply.h: its references and int8 twins */
 };
 #define K_UK_DIRECT (K_UK_SHUFFLE | K_UK_POOL_ROWS | K_UK_RESIZE_ROWS | K_UK_SANITIZE)  /* not through run_uk */
 #define K_UK_ANY (K_UK_REQUANT | K_UK_ADD | K_UK_QUANT | K_UK_POOL | K_UK_MAXPOOL | K_UK_RESIZE | K_UK_BINARY | K_UK_DIRECT)
@@ -92,6 +93,7 @@ void fv_emit_convert_f16(emitter *e, const fv_node *n, const char *indent, const
 void fv_emit_layer_comment(const emitter *e, const fv_node *n, const char *indent);
 void fv_emit_act_decl(emitter *e, const fv_node *n, const char *indent);
 void fv_emit_s8_binary_params(emitter *e, const fv_node *n, const char *indent);
+void fv_emit_kernel_apply(emitter *e, const fv_node *n, const char *indent, const char *views);
 fv_status fv_emit_node(emitter *e, int ni, fv_error *err);
 
 /* emit_model.c: model.c around the layer calls in body, and model.h */
