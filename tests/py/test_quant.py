@@ -46,6 +46,7 @@ f32 = np.float32
 TMP = tempfile.mkdtemp(prefix="fovea_test_quant_")
 DENOISE = os.path.join(ROOT, "tests", "data", "denoise")
 FOCUS = os.path.join(ROOT, "tests", "data", "focus")
+DISPLAY = os.path.join(ROOT, "tests", "data", "display")
 MODELS = os.path.join(ROOT, "models")
 SIZE = 32
 
@@ -360,6 +361,15 @@ def focus_tensors(path, y0=40, x0=40, size=SIZE):
                                 attrs["fovea.sensor_width_mm"], f32)}
 
 
+def stack_tensors(path, y0=0, x0=0, size=SIZE):
+    """A multifocal model's inputs from a focal-stack view: its optics are the header's."""
+    ch, attrs = read_exr(path)
+    return {"color": np.stack([ch[c][y0:y0 + size, x0:x0 + size] for c in ["color.R", "color.G", "color.B"]])[None].astype(f32),
+            "depth": ch["depth.Z"][y0:y0 + size, x0:x0 + size][None, None].astype(f32),
+            "aperture": np.full((1, 1, 1, 1), attrs["fovea.aperture_radius"], f32),
+            "focal_px": np.full((1, 1, 1, 1), attrs["fovea.focal_px"], f32)}
+
+
 def write_npy_frames(dirname, frames):
     for i, t in enumerate(frames):
         d = os.path.join(dirname, f"frame_{i:05d}")
@@ -395,6 +405,9 @@ def calibrated(model, method="percentile"):
     if model == "deepfocus":
         frames = [focus_tensors(f) for v in ["09101", "09102"] for f in sorted(glob.glob(f"{FOCUS}/view_{v}_f*.exr"))]
         pattern = write_npy_frames(os.path.join(TMP, "focus_calib"), frames)
+    elif model == "multifocal":  # one fixture stack: calibrated on its top-left crops, measured on the bottom-right
+        frames = [stack_tensors(f) for f in sorted(glob.glob(f"{DISPLAY}/stack_09201_f*.exr"))]
+        pattern = write_npy_frames(os.path.join(TMP, "stack_calib"), frames)
     else:
         for seq in ["seq_09001", "seq_09002"]:
             write_sequence(os.path.join(TMP, "denoise_calib", seq), denoise_crops(seq))
@@ -689,6 +702,8 @@ def fixture_frames(model):
     """The fixture frames a zoo figure is measured on (not used for calibration)."""
     if model == "deepfocus":
         return [focus_tensors(f) for f in sorted(glob.glob(f"{FOCUS}/view_09103_f*.exr"))]
+    if model == "multifocal":
+        return [stack_tensors(f, 32, 32) for f in sorted(glob.glob(f"{DISPLAY}/stack_09201_f*.exr"))]
     return denoise_crops("seq_09003")
 
 
@@ -696,8 +711,8 @@ def calibrated_mixed(model):
     key = ("fvq", model, "mixed")
     if key not in _cache:
         calibrated(model)  # writes the calibration frames
-        if model == "deepfocus":
-            pattern = os.path.join(TMP, "focus_calib", "frame_*")
+        if model in ("deepfocus", "multifocal"):
+            pattern = os.path.join(TMP, "focus_calib" if model == "deepfocus" else "stack_calib", "frame_*")
         else:
             pattern = os.path.join(TMP, "denoise_calib", "seq_*", "*.exr")
         out = os.path.join(TMP, f"{model}_mixed.fvq")
@@ -706,16 +721,21 @@ def calibrated_mixed(model):
     return _cache[key]
 
 
+def image_output(outputs):
+    """The image a zoo model makes: color_out, or a multifocal model's planes."""
+    return outputs["planes"] if "planes" in outputs else outputs["color_out"]
+
+
 def zoo_figure(model, precision, qparams=None):
     """PSNR of `precision` against fp32 on the model's fixture frames (one
     recurrent sequence), with the given .fvq or this file's calibration."""
     frames = fixture_frames(model)
     k = ("fixture", model, "fp32")
     if k not in _cache:
-        _cache[k] = np.concatenate([o["color_out"] for o in run_sequence(zoo(model), frames, "fp32", tag="fx")[0]])
+        _cache[k] = np.concatenate([image_output(o) for o in run_sequence(zoo(model), frames, "fp32", tag="fx")[0]])
     if qparams is None and precision != "fp16":
         qparams = calibrated(model) if precision == "int8" else calibrated_mixed(model)
-    got = np.concatenate([o["color_out"] for o in run_sequence(zoo(model), frames, precision, qparams, tag="fx")[0]])
+    got = np.concatenate([image_output(o) for o in run_sequence(zoo(model), frames, precision, qparams, tag="fx")[0]])
     return psnr(got, _cache[k])
 
 
