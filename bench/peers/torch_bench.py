@@ -58,25 +58,28 @@ torch.fx.wrap("_d2s")
 exec("torch.fx.wrap('recip')", Z.__dict__)
 
 
+class _FxShuffle:
+    """Stands in for models._S2D/_D2S (autograd.Functions, which FX cannot trace)
+    while a DeepFocus-family module is traced: .apply looks up the wrapped leaf
+    function at call time, so the trace records _s2d/_d2s calls."""
+
+    def __init__(self, name):
+        self.name = name
+
+    def apply(self, x, r):
+        return globals()[self.name](x, r)
+
+
 class FxDeepFocus(torch.nn.Module):
-    """Z.DeepFocus.forward with SpaceToDepth/DepthToSpace as FX leaf calls (same
+    """The zoo module itself, its pixel shuffles traced as leaf calls (same
     weights, same arithmetic; checked against the original before use)."""
 
     def __init__(self, m):
         super().__init__()
         self.m = m
 
-    def forward(self, color, depth, focus, aperture):
-        m = self.m
-        x = m.features(color, depth, focus, aperture)
-        x = F.elu(m.inp(_s2d(x, 2)))
-        skip = x
-        for k, conv in enumerate(m.body):
-            x = F.elu(conv(x))
-            if k % 2 == 1:
-                x = x + skip
-                skip = x
-        return torch.relu(color + _d2s(m.outc(x), 2))
+    def forward(self, color, depth, focus, aperture, focal_px):
+        return self.m(color, depth, focus, aperture, focal_px)
 
 
 class FxUNet(torch.nn.Module):
@@ -182,7 +185,12 @@ def quantize(model, name, backend):
     # convert_fx in 1.13 ("conv2d_prepack() is missing value for argument 'bias'"):
     # keep functional convs fp32; every nn.Conv2d is quantized.
     qmap = get_default_qconfig_mapping(backend).set_object_type(F.conv2d, None)
-    prepared = prepare_fx(wrapped, qmap, tuple(calib[0]))
+    saved = Z._S2D, Z._D2S
+    Z._S2D, Z._D2S = _FxShuffle("_s2d"), _FxShuffle("_d2s")
+    try:
+        prepared = prepare_fx(wrapped, qmap, tuple(calib[0]))
+    finally:
+        Z._S2D, Z._D2S = saved
     with torch.no_grad():
         for c in calib:
             prepared(*c)
