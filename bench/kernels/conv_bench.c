@@ -36,20 +36,7 @@
 #include "../../runtime/kernels/conv2d_s8.h"
 #include "fovea/fp16.h"
 #include "fovea/kernels.h"
-
-static double clock_s(clockid_t c) {
-  struct timespec t;
-  clock_gettime(c, &t);
-  return (double)t.tv_sec + 1e-9 * (double)t.tv_nsec;
-}
-static double now(void) { return clock_s(CLOCK_MONOTONIC); }
-/* this thread's CPU time: excludes the time other jobs hold the core */
-static double cpu_now(void) { return clock_s(CLOCK_THREAD_CPUTIME_ID); }
-
-static int cmp_double(const void *a, const void *b) {
-  double x = *(const double *)a, y = *(const double *)b;
-  return (x > y) - (x < y);
-}
+#include "bench_time.h"
 
 static void *xaligned(size_t n) {
   void *p = aligned_alloc(FV_CONV_ALIGN, fv_conv_align_up(n ? n : 1, FV_CONV_ALIGN));
@@ -194,10 +181,8 @@ static result time_job(const job *j, int H, int band, int reps) {
     cpu[r] = cpu_now() - c0;
   }
   result res = {0, 0, 0};
-  qsort(cpu, (size_t)reps, sizeof *cpu, cmp_double);
-  res.cpu = reps % 2 ? cpu[reps / 2] : 0.5 * (cpu[reps / 2 - 1] + cpu[reps / 2]);
-  qsort(frame, (size_t)reps, sizeof *frame, cmp_double);
-  res.median = reps % 2 ? frame[reps / 2] : 0.5 * (frame[reps / 2 - 1] + frame[reps / 2]);
+  res.cpu = median(cpu, reps);
+  res.median = median(frame, reps);
   for (int b = 0; b < nb; b++) {
     double m = 1e30;
     for (int r = 0; r < reps; r++) m = tb[(size_t)b * reps + r] < m ? tb[(size_t)b * reps + r] : m;

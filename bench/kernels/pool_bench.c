@@ -15,17 +15,7 @@
 #include <time.h>
 
 #include "../../runtime/kernels/ukernels.h"
-
-static double clock_s(clockid_t c) {
-  struct timespec t;
-  clock_gettime(c, &t);
-  return (double)t.tv_sec + 1e-9 * (double)t.tv_nsec;
-}
-
-static int cmp_double(const void *a, const void *b) {
-  double x = *(const double *)a, y = *(const double *)b;
-  return (x > y) - (x < y);
-}
+#include "bench_time.h"
 
 static void *xmalloc(size_t n) {
   void *p = malloc(n ? n : 1);
