@@ -1174,7 +1174,8 @@ def stack_usage_of_target_code_is_bounded():
     Prints the table docs/robustness.md records."""
     e = env()
     runtime = sorted(glob.glob(os.path.join(ROOT, "runtime", "*.c")) + glob.glob(os.path.join(ROOT, "runtime", "kernels", "*.c")) +
-                     [os.path.join(ROOT, "runtime", "platform", f) for f in ["frame_convert.c", "npy_frame.c", "plat_error.c"]])
+                     [os.path.join(ROOT, "runtime", "platform", f)
+                      for f in ["foveation.c", "frame_convert.c", "frame_window.c", "npy_frame.c", "plat_error.c"]])
     gens = []
     for name, model, q in [("rdae8", e["model"], e["q"]), ("deepfocus", e["deepfocus"], e["q_deepfocus"])]:
         d = os.path.join(TMP, "stack_" + name)
