@@ -9,7 +9,27 @@ OUT = os.environ.get("REPORT_OUT", os.path.join(ROOT, "build", "report"))
 FOVEA = os.environ.get("FOVEA_BIN", os.path.join(ROOT, "build", "host", "fovea"))
 RESULTS = os.path.join(OUT, "results.json")
 
-ZOO = ["rdae8", "rdae16", "rdae32", "unet16", "deepfocus"]
+# Which task each model family serves (the name before its width/variant); a family
+# not listed here is left out of the report rather than scored on the wrong data.
+FAMILY_TASK = {"rdae": "denoise", "unet": "denoise", "deepfocus": "focus", "multifocal": "display"}
+ZOO_ORDER = ["rdae8", "rdae16", "rdae32", "unet16", "deepfocus", "multifocal"]
+
+
+def family_task(model):
+    for fam, task in FAMILY_TASK.items():
+        if model.startswith(fam):
+            return task
+    return None
+
+
+def zoo_models():
+    """Every models/*.onnx whose family has a task: ZOO_ORDER first, others by name."""
+    names = {os.path.basename(p)[:-len(".onnx")] for p in glob.glob(os.path.join(ROOT, "models", "*.onnx"))}
+    names = {m for m in names if family_task(m)}
+    return [m for m in ZOO_ORDER if m in names] + sorted(names - set(ZOO_ORDER))
+
+
+ZOO = zoo_models()
 PRECISIONS = ["fp32", "fp16", "int8", "mixed"]
 BOARDS = sorted(os.path.basename(p)[:-3] for p in glob.glob(os.path.join(ROOT, "boards", "*.mk")))
 BOARD_SIZE = (1280, 720)          # the cost model's frame
@@ -18,6 +38,7 @@ SCALE_720P = BOARD_SIZE[0] * BOARD_SIZE[1] / (TIME_SIZE[0] * TIME_SIZE[1])   # 5
 
 DENOISE = os.path.join(ROOT, "tests", "data", "denoise")
 FOCUS = os.path.join(ROOT, "tests", "data", "focus")
+DISPLAY = os.path.join(ROOT, "tests", "data", "display")
 # Calibrate on two sequences (views), evaluate on the third: never on what was calibrated.
 TASKS = {
     "denoise": {
@@ -37,11 +58,27 @@ TASKS = {
         "baselines": ["gather"],
         "input_label": "all-in-focus input",
     },
+    # The multifocal model's planes are scored through the eye: `fovea retinal` on each
+    # plane file (the frame's accommodation from its header), then `fovea compare`
+    # against the thin-lens reference.  There is one fixture stack, so the smoke model
+    # is calibrated and scored on the stack it was trained on.
+    "display": {
+        "calib_glob": os.path.join(DISPLAY, "stack_09201_f*.exr"),
+        "eval": os.path.join(DISPLAY, "stack_09201_f*.exr"),
+        "eval_name": "stack_09201",
+        "calib_name": "stack_09201 (the evaluation stack: one fixture stack)",
+        "baselines": ["multifocal-linear"],
+        "input_label": "all-in-focus input",
+        "retinal": True,
+    },
 }
 
 
 def task_of(model):
-    return "focus" if model.startswith("deepfocus") else "denoise"
+    task = family_task(model)
+    if task is None:
+        raise SystemExit(f"report: {model}: no task for this model family (common.FAMILY_TASK)")
+    return task
 
 
 # make report copies the models here first: the zoo is retrained and re-exported while

@@ -1,7 +1,8 @@
 """make report: crops side by side, tone-mapped (the metrics' tone map) and
 magnified 3x: the noisy input, the classical baselines, one model in every
 precision, and the converged reference. build/report/crops_denoise.png
-(last frame of seq_09003) and crops_focus.png (view_09103, first focus)."""
+(last frame of seq_09003), crops_focus.png (view_09103, first focus) and
+crops_display.png (stack_09201, first accommodation: retinal images)."""
 import glob
 import os
 import sys
@@ -17,7 +18,13 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
 CROP = 48
-MODEL = {"denoise": os.environ.get("REPORT_CROP_MODEL", "rdae16"), "focus": "deepfocus"}
+MODEL = {"denoise": os.environ.get("REPORT_CROP_MODEL", "rdae16"), "focus": "deepfocus", "display": "multifocal"}
+
+
+def shown(entry, name):
+    """The image a panel shows: the output frame, or for plane files its retinal image."""
+    d = (entry.get("score") or {}).get("retinal") or entry["outputs"]
+    return read_exr(os.path.join(ROOT, d, name), "color")
 
 
 def window(ref):
@@ -50,14 +57,14 @@ def main():
         for b in t["baselines"]:
             e = res["baselines"].get(b, {})
             if "outputs" in e:
-                panels.append((b + db(e.get("score")), read_exr(os.path.join(ROOT, e["outputs"], name), "color")))
+                panels.append((b + db(e.get("score")), shown(e, name)))
         m = MODEL[task]
         if not any(k.startswith(m + "_") for k in res["configs"]):  # not in this run: its first model of the task
             m = next((e["model"] for e in res["configs"].values() if e["task"] == task), m)
         for p in res["precisions"]:
             e = res["configs"].get(f"{m}_{p}", {})
             if "outputs" in e:
-                panels.append((f"{m} {p}" + db(e.get("score")), read_exr(os.path.join(ROOT, e["outputs"], name), "color")))
+                panels.append((f"{m} {p}" + db(e.get("score")), shown(e, name)))
         panels.append(("reference (1024 spp)\n(PSNR: mean over the set)", ref))
         fig, axes = plt.subplots(1, len(panels), figsize=(2.2 * len(panels), 2.7))
         for ax, (lab, img) in zip(np.atleast_1d(axes), panels):

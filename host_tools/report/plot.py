@@ -14,7 +14,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
 MARKERS = {"fp32": "o", "fp16": "s", "int8": "^", "mixed": "D"}
-COLORS = {"rdae8": "#1f77b4", "rdae16": "#ff7f0e", "rdae32": "#2ca02c", "unet16": "#d62728", "deepfocus": "#9467bd"}
+COLORS = {"rdae8": "#1f77b4", "rdae16": "#ff7f0e", "rdae32": "#2ca02c", "unet16": "#d62728", "deepfocus": "#9467bd",
+          "multifocal": "#8c564b"}
 
 
 def read_csv(path):

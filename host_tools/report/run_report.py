@@ -141,8 +141,28 @@ def calibrate(model, res):
     return info
 
 
-def score(model_or_method, frames_glob, task, key):
-    """fovea compare against the converged reference; the mean row."""
+def retinal_images(frames_glob, key):
+    """`fovea retinal` on every plane file of frames_glob (the accommodation, pupil and
+    focal length from its header) into work/retinal/KEY; returns (glob, error)."""
+    out_dir = os.path.join(W, "retinal", key)
+    shutil.rmtree(out_dir, ignore_errors=True)
+    os.makedirs(out_dir)
+    for f in sorted(glob.glob(frames_glob)):
+        rc, out, err, _ = sh([FOVEA, "retinal", f, "-o", os.path.join(out_dir, os.path.basename(f))], quiet=True)
+        if rc:
+            return None, "fovea retinal: " + first_error(out, err)
+    return os.path.join(out_dir, "*.exr"), None
+
+
+def score(model_or_method, frames_glob, task, key, planes=True):
+    """fovea compare against the converged reference; the mean row.  Plane files
+    (a retinal task, planes=True) are scored by their retinal images."""
+    retinal = None
+    if TASKS[task].get("retinal") and planes:
+        frames_glob, error = retinal_images(frames_glob, key)
+        if error:
+            return {"error": error}
+        retinal = os.path.relpath(os.path.dirname(frames_glob), ROOT)
     csvp = os.path.join(W, "scores", key + ".csv")
     rc, out, err, _ = sh([FOVEA, "compare", "--frames", frames_glob, "--reference", TASKS[task]["eval"], "--csv", csvp],
                          quiet=True)
@@ -154,6 +174,8 @@ def score(model_or_method, frames_glob, task, key):
     s = {"rmse": f(mean["rmse"]), "psnr_db": f(mean["psnr_db"]), "ssim": f(mean["ssim"]),
          "temporal": f(mean["temporal_l1"]) if task == "denoise" else None, "frames": len(rows) - 1,
          "per_frame_psnr": [f(r["psnr_db"]) for r in rows if r["frame"] != "mean"]}
+    if retinal:
+        s["retinal"] = retinal
     return s
 
 
@@ -349,8 +371,19 @@ def time_config(key, entry, inputs, repeat, tag, size):
             "conv_gmacs": sum(int(r["macs"]) for r in conv) / (sm(conv, "measured_ms") * 1e6) if conv else None}
 
 
+def input_size(src):
+    """(width, height) of the first image input of the first dumped frame."""
+    import numpy as np
+    for npy in sorted(glob.glob(os.path.join(sorted(glob.glob(os.path.join(src, "*")))[0], "*.npy"))):
+        a = np.load(npy, mmap_mode="r")
+        if a.ndim >= 2 and a.shape[-2] > 1:
+            return a.shape[-1], a.shape[-2]
+    return TIME_SIZE
+
+
 def resize_inputs(src, dst, size, count):
-    """Nearest-neighbour copies of the 128x128 frames at another size (for timing only)."""
+    """Nearest-neighbour copies of the dumped frames at another size (for timing only):
+    every input with more than one row (images, not the 1x1 scalars) is resized."""
     import numpy as np
     frames = sorted(glob.glob(os.path.join(src, "*")))[:count]
     shutil.rmtree(dst, ignore_errors=True)
@@ -359,9 +392,9 @@ def resize_inputs(src, dst, size, count):
         os.makedirs(d)
         for npy in glob.glob(os.path.join(fr, "*.npy")):
             a = np.load(npy)
-            if a.shape[-2:] == (TIME_SIZE[1], TIME_SIZE[0]):
-                yi = np.arange(size[1]) * TIME_SIZE[1] // size[1]
-                xi = np.arange(size[0]) * TIME_SIZE[0] // size[0]
+            if a.ndim >= 2 and a.shape[-2] > 1:
+                yi = np.arange(size[1]) * a.shape[-2] // size[1]
+                xi = np.arange(size[0]) * a.shape[-1] // size[0]
                 a = np.ascontiguousarray(a[..., yi[:, None], xi[None, :]])
             np.save(os.path.join(d, os.path.basename(npy)), a.astype(np.float32))
 
@@ -448,7 +481,7 @@ def main():
         if not os.path.exists(os.path.join(ROOT, "models", m + ".onnx")):
             raise SystemExit(f"report: models/{m}.onnx: no such model")
     shutil.rmtree(W, ignore_errors=True)
-    for d in ("q", "run", "scores", "gen", "trace", "model_run", "baseline", "cost", "inputs", "objcache", "models"):
+    for d in ("q", "run", "scores", "retinal", "gen", "trace", "model_run", "baseline", "cost", "inputs", "objcache", "models"):
         os.makedirs(os.path.join(W, d), exist_ok=True)
     # the binary too: build/host/fovea is rebuilt whenever anyone runs make
     os.makedirs(os.path.join(W, "bin"))
@@ -518,16 +551,22 @@ def main():
     log("== B: timing, one process at a time")
     res["load"]["timing_start"] = loadavg()
     tb = time.time()
+    timing_inputs = {}
     for task, src in list(res["inputs"].items()):
+        timing_inputs[task] = os.path.join(ROOT, src)
+        if input_size(timing_inputs[task]) != TIME_SIZE:  # the display stack is 64x64: timed at 128x128 too
+            timing_inputs[task] = os.path.join(W, "inputs", task + "_128")
+            resize_inputs(os.path.join(ROOT, src), timing_inputs[task], TIME_SIZE, 1 << 30)
+            res.setdefault("inputs_resized_128", []).append(task)
         if precs_720:
             resize_inputs(os.path.join(ROOT, src), os.path.join(W, "inputs", task + "_720p"), BOARD_SIZE, 3)
     for key, entry in sorted(res["configs"].items(), key=lambda kv: (models.index(kv[1]["model"]), precs.index(kv[1]["precision"]))):
         task = entry["task"]
         if task not in res["inputs"]:
             continue
-        n_frames = len(glob.glob(os.path.join(ROOT, res["inputs"][task], "*")))
+        n_frames = len(glob.glob(os.path.join(timing_inputs[task], "*")))
         repeat = max(1, -(-8 // max(n_frames, 1)))   # at least 8 frames (focus: 2 views x 4)
-        time_config(key, entry, os.path.join(ROOT, res["inputs"][task]), repeat, "128", TIME_SIZE)
+        time_config(key, entry, timing_inputs[task], repeat, "128", TIME_SIZE)
         if entry.get("gen_720p"):  # 3 frames or more (focus: 2 views x 2), the first skipped
             n720 = len(glob.glob(os.path.join(W, "inputs", task + "_720p", "*")))
             time_config(key, entry, os.path.join(W, "inputs", task + "_720p"), max(1, -(-3 // max(n720, 1))), "720p",
@@ -540,7 +579,8 @@ def main():
     for b, e in res["baselines"].items():
         if "outputs" in e:
             e["score"] = score(b, os.path.join(ROOT, e["outputs"], "*.exr"), e["task"], "baseline_" + b)
-    res["inputs_score"] = {task: score("input", TASKS[task]["eval"], task, "input_" + task) for task in res["inputs"]}
+    res["inputs_score"] = {task: score("input", TASKS[task]["eval"], task, "input_" + task, planes=False)
+                           for task in res["inputs"]}
 
     log("== C: cost model of every board at 1280x720")
     tc = time.time()

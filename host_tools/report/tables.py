@@ -129,6 +129,10 @@ def cost_classes(res):
     return L
 
 
+SECTION = {"denoise": "Denoising", "focus": "Defocus",
+           "display": "Multifocal display (smoke model; retinal-image PSNR on its own training stack)"}
+
+
 def main():
     res = load_results()
     rows = rows_of(res)
@@ -141,13 +145,17 @@ def main():
     la = res["load"]
     L.append("- **Error** against the converged (1024 spp) reference, `fovea compare`, mean over the evaluation frames: "
              "denoisers on `seq_09003` (8 frames, 128x128), DeepFocus on `view_09103` (2 focus distances; temporal "
-             "error not meaningful there, left empty). Outputs of `fovea run --precision P` (the host reference the "
+             "error not meaningful there, left empty), the multifocal smoke model on `stack_09201` (64x64, 5 accommodations; "
+             "its 4 planes scored through the eye: `fovea retinal` on each plane file at the frame's accommodation, "
+             "pupil and focal length, against the thin-lens reference; `multifocal-linear` the same way). Outputs of `fovea run --precision P` (the host reference the "
              "generated code matches: int8 bit for bit, fp32/fp16 per tests/py/test_codegen.py).")
     L.append("- **Calibration** (int8, mixed): `fovea calibrate --budget-psnr` on `seq_09001`+`seq_09002` "
-             "(DeepFocus: `view_09101`+`view_09102`), never on the evaluation set.")
+             "(DeepFocus: `view_09101`+`view_09102`), never on the evaluation set, except for the multifocal **smoke "
+             "model**: there is one fixture stack, so it is calibrated on `stack_09201`, the stack it was trained and "
+             "is scored on (docs/zoo.md): its PSNR says nothing of quality on unseen views.")
     L.append(f"- **Time on this machine**: the generated code (`fovea compile --board host`, `model_run_profile`), "
              f"1 thread, median frame "
-             f"at {res['time_size']} over the evaluation inputs (first frame skipped); `x{res['scale_720p']:.2f}` scales "
+             f"at {res['time_size']} over the evaluation inputs (first frame skipped; the 64x64 display stack enlarged to it by nearest neighbour); `x{res['scale_720p']:.2f}` scales "
              f"it to 1280x720 by pixel count. {', '.join(res.get('precisions_720p', ['int8']))} also ran at 1280x720 "
              f"itself (3 frames or more, first skipped): the **host ms 720p** column is that run where it exists, "
              f"else the scaled time (marked ~). **2 threads**: the generated Makefile's `model_run_mt` (THREADS=2: "
@@ -165,7 +173,7 @@ def main():
         tr = [r for r in rows if r["task"] == task]
         if not tr:
             continue
-        L.append(f"## {'Denoising' if task == 'denoise' else 'Defocus'}: {res['tasks'][task]['eval']}\n")
+        L.append(f"## {SECTION.get(task, task)}: {res['tasks'][task]['eval']}\n")
         header = ["method", "precision", "PSNR dB", "SSIM", "RMSE", "temporal", "host ms 128²", "host ms 128² (layer medians)",
                   "host ms 720p", "2 threads", "speed-up"] + [f"{b} ms" for b in bcols] + ["xr2 budget"]
         body = []
@@ -265,7 +273,8 @@ def main():
                            capture_output=True, text=True)
         L.append(f"```\n$ fovea select --budget-psnr {budget} --board xr2\n{(r.stdout + r.stderr).rstrip()}\n```\n")
     L.append("## Files\n\n- `report.csv`: this table, one row per model x precision, baseline and input\n"
-             "- `pareto.png`: error against time with the Pareto front; `crops_denoise.png`, `crops_focus.png`\n"
+             "- `pareto.png`: error against time with the Pareto front; `crops_denoise.png`, `crops_focus.png`, "
+             "`crops_display.png` (retinal images)\n"
              "- `results.json`: everything measured; `log.txt`: every command with its time\n"
              "- `work/`: qparams, outputs, generated code, traces, per-layer profiles and cost tables\n")
     with open(MD + ".tmp", "w") as f:
