@@ -7,6 +7,7 @@
 #
 #   bench/cost_check.sh                                      5 models x int8,fp32 at 1280x720
 #   COST_MODELS=rdae16 COST_PRECS=int8 COST_SIZE=640x384 bench/cost_check.sh
+#   COST_MODELS=multifocal bench/cost_check.sh              (not in the default list)
 #   COST_RECALIBRATE=1 bench/cost_check.sh                   also print the refitted host constant
 #   COST_RECALIBRATE=write bench/cost_check.sh               and write it into codegen/board_cost.c
 # Writes build/cost_check/<model>_<prec>_<size>.csv and build/cost_check/check.md.
@@ -21,6 +22,8 @@ for model in $(echo "${COST_MODELS:-rdae8,rdae16,rdae32,unet16,deepfocus}" | tr 
   onnx=models/$model.onnx
   case $model in
     deepfocus*) calib="tests/data/focus/view_0910[12]_f*.exr"; evalg="tests/data/focus/view_09103_f*.exr"; task=focus ;;
+    # the one fixture stack (64x64) is both (a smoke model: timing only)
+    multifocal*) calib="tests/data/display/stack_09201_f*.exr"; evalg=$calib; task=display ;;
     *) calib="tests/data/denoise/seq_0900[12]/*.exr"; evalg="tests/data/denoise/seq_09003/*.exr"; task=denoise ;;
   esac
   if [ ! -d $W/inputs_${task}_$SIZE ]; then
