@@ -91,7 +91,7 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--denoise", nargs="*", default=None)
     ap.add_argument("--focus", nargs="*", default=None)
-    ap.add_argument("--models", nargs="*", default=list(Z.ZOO))
+    ap.add_argument("--models", nargs="*", default=list(Z.SHIPPED))
     ap.add_argument("--json", default=None)
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--baselines", action="store_true", help="also fovea baseline atrous/svgf/gather")

@@ -6,8 +6,12 @@
   /usr/bin/python3 host_tools/zoo/export.py --check         # only re-check the .onnx files
                                                             # (structure, and outputs vs the .pt)
 
-Writes models/<name>.onnx and models/<name>.pt; checks the graph with
-onnx.checker, that only supported ops appear, and the symbolic dims.
+  /usr/bin/python3 host_tools/zoo/export.py kpcn16 --init --dir /work/data/zoo_smoke
+                                                            # a staged model, outside models/
+
+Writes models/<name>.onnx and models/<name>.pt (or under --dir); checks the
+graph with onnx.checker, that only supported ops appear (Fovea's own domain:
+ai.fovea.KernelApply only), and the symbolic dims.
 """
 import argparse
 import os
@@ -19,13 +23,15 @@ import torch
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import models as Z  # noqa: E402
+from kernel_apply import CUSTOM_OPSETS, DOMAIN  # noqa: E402
 
 SUPPORTED_OPS = {
     "Conv", "Relu", "LeakyRelu", "Elu", "Tanh", "Sigmoid", "Clip", "MaxPool", "AveragePool",
     "Resize", "Concat", "Add", "Sub", "Mul", "Div", "Log", "Exp", "Pow", "Max", "Min",
     "SpaceToDepth", "DepthToSpace", "Slice", "Pad", "Identity", "Reshape", "Transpose",
-    "Constant", "Cast", "Shape", "Gather", "Unsqueeze",
+    "Constant", "Cast", "Shape", "Gather", "Unsqueeze", "Softmax",
 }
+SUPPORTED_CUSTOM_OPS = {(DOMAIN, "KernelApply")}
 
 DENOISE_BINDS = {
     "color": "color.R,color.G,color.B",
@@ -106,7 +112,7 @@ def io_spec(model):
     if pairs:
         meta["fovea.state"] = ",".join(pairs)
     meta["fovea.size_multiple"] = str(2 ** model.levels)
-    meta["fovea.family"] = "rdae" if model.recurrent else "unet"
+    meta["fovea.family"] = "kpcn" if isinstance(model, Z.KernelDenoise) else "rdae" if model.recurrent else "unet"
     return ins, outs, dyn, meta
 
 
@@ -121,8 +127,9 @@ def export(model, path, name, extra_meta=None, h=64, w=96):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         torch.onnx.export(model, args, tmp, opset_version=13, do_constant_folding=True,
-                          input_names=ins, output_names=outs, dynamic_axes=dyn)
+                          input_names=ins, output_names=outs, dynamic_axes=dyn, custom_opsets=CUSTOM_OPSETS)
     m = onnx.load(tmp)
+    fix_static_dims(m, model, args)
     del m.metadata_props[:]
     for k, v in meta.items():
         p = m.metadata_props.add()
@@ -134,12 +141,26 @@ def export(model, path, name, extra_meta=None, h=64, w=96):
     return m
 
 
+def fix_static_dims(m, model, args):
+    """Batch and channel dims of the graph outputs as torch makes them: the
+    exporter names them (e.g. 'Mulcolor_out_dim_0') where a custom-domain node
+    (KernelApply) lies on the path, though they are fixed."""
+    with torch.no_grad():
+        ref = model(*args)
+    ref = ref if isinstance(ref, tuple) else (ref,)
+    for vi, r in zip(m.graph.output, ref):
+        for i, d in enumerate(vi.type.tensor_type.shape.dim[:2]):
+            if d.dim_param:
+                d.dim_value = int(r.shape[i])
+
+
 def check(path):
     """onnx.checker, the op set, dims named height/width[/K], metadata present."""
     m = onnx.load(path)
     onnx.checker.check_model(m)
-    ops = {n.op_type for n in m.graph.node}
-    bad = ops - SUPPORTED_OPS
+    ops = {n.op_type for n in m.graph.node if not n.domain}
+    custom = {(n.domain, n.op_type) for n in m.graph.node if n.domain}
+    bad = (ops - SUPPORTED_OPS) | {f"{d}.{o}" for d, o in custom - SUPPORTED_CUSTOM_OPS}
     if bad:
         raise SystemExit(f"{path}: unsupported ops {sorted(bad)}")
     for n in m.graph.node:
@@ -166,7 +187,7 @@ def check(path):
             continue
         if f"fovea.bind.{vi.name}" not in meta:
             raise SystemExit(f"{path}: input {vi.name} not bound")
-    return m, sorted(ops), meta
+    return m, sorted(ops | {f"{d}.{o}" for d, o in custom}), meta
 
 
 def verify(model, path, sizes=((32, 48), (48, 32)), tol=1e-4):
@@ -206,30 +227,31 @@ def describe(path):
 
 def main():
     ap = argparse.ArgumentParser()
-    ap.add_argument("names", nargs="*", default=list(Z.ZOO))
+    ap.add_argument("names", nargs="*", default=list(Z.SHIPPED))
     ap.add_argument("--init", action="store_true", help="ignore models/<name>.pt, init with seed")
     ap.add_argument("--check", action="store_true")
     ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--dir", default=Z.MODELS_DIR, help="where <name>.onnx/.pt are (default models/)")
     a = ap.parse_args()
     torch.set_num_threads(1)
-    os.makedirs(Z.MODELS_DIR, exist_ok=True)
+    os.makedirs(a.dir, exist_ok=True)
     for name in a.names:
-        onnx_path = os.path.join(Z.MODELS_DIR, name + ".onnx")
-        pt_path = os.path.join(Z.MODELS_DIR, name + ".pt")
+        onnx_path = os.path.join(a.dir, name + ".onnx")
+        pt_path = os.path.join(a.dir, name + ".pt")
         if a.check:
             describe(onnx_path)
-            print(f"  onnx_ref vs torch (models/{name}.pt): max rel err "
-                  f"{verify(Z.load_zoo(name), onnx_path):.1e}")
+            print(f"  onnx_ref vs torch ({pt_path}): max rel err "
+                  f"{verify(Z.load_zoo(name, pt_path), onnx_path):.1e}")
             continue
         extra = {}
         if os.path.exists(pt_path) and not a.init:
-            model = Z.load_zoo(name)
+            model = Z.load_zoo(name, pt_path)
             blob = torch.load(pt_path, map_location="cpu")
             extra = {"fovea.zoo_trained": str(blob.get("trained", "no"))}
         else:
             torch.manual_seed(a.seed)
             model = Z.build_zoo(name).eval()
-            Z.save_zoo(name, model, extra={"trained": "no"})
+            Z.save_zoo(name, model, path=pt_path, extra={"trained": "no"})
             extra = {"fovea.zoo_trained": "no"}
         export(model, onnx_path, name, extra)
         describe(onnx_path)

@@ -3,6 +3,7 @@
 Families
   rdae      recurrent denoising autoencoder (Chaitanya et al. 2017)
   unet      the same U-Net without recurrence (comparison baseline)
+  kpcn      the RDAE predicting per-pixel filter weights (KPCN, Bako et al. 2017)
   deepfocus varifocal defocus network (Xiao et al. 2018)
   multifocal multifocal-display decomposition (DeepFocus' multifocal model)
 
@@ -10,14 +11,15 @@ Every module takes the *raw* frame tensors named after the EXR layers of the
 frame format and does all pre/post-processing in the graph, so the exported
 ONNX file is self-contained (see docs/model-format.md and docs/zoo.md):
 
-  denoisers:  forward(color, albedo, normal, depth, roughness, *states)
+  denoisers (rdae, unet, kpcn):  forward(color, albedo, normal, depth, roughness, *states)
                   -> (color_out, *new_states)
   deepfocus:  forward(color, depth, focus, aperture, focal_px) -> color_out
   multifocal: forward(color, depth, aperture, focal_px) -> planes (M*3 channels)
 
 Only ONNX ops the Fovea importer supports are emitted (Conv, LeakyRelu, Elu,
 Relu, MaxPool, Resize nearest, Concat, Add, Sub, Mul, Div, Log, Exp, Max,
-Clip, Tanh, SpaceToDepth, DepthToSpace, Constant).  export.py checks that.
+Clip, Tanh, SpaceToDepth, DepthToSpace, Constant, and for kpcn Softmax and
+ai.fovea.KernelApply).  export.py checks that.
 
 load_zoo(name) rebuilds the exact exported module from models/<name>.pt.
 """
@@ -28,6 +30,8 @@ import torch
 import torch.nn as nn
 import torch.nn.functional as F
 
+from kernel_apply import kernel_apply
+
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 MODELS_DIR = os.path.join(ROOT, "models")
 
@@ -37,9 +41,16 @@ ZOO = {
     "rdae16": ("rdae", dict(base=16, levels=4, recurrent=True, residual=True)),
     "rdae32": ("rdae", dict(base=32, levels=4, recurrent=True, residual=True)),
     "unet16": ("unet", dict(base=16, levels=4, recurrent=False, residual=True)),
+    "kpcn16": ("kpcn", dict(base=16, levels=4, kernel_size=5, residual=False)),
     "deepfocus": ("deepfocus", dict(width=32, depth=8, gated=True, radii=(1, 2, 3, 5, 8))),
     "multifocal": ("multifocal", dict(width=32, depth=8, diopters=(0.2, 0.8, 1.4, 2.0))),
 }
+
+# Families not yet shipped as models/<name>.onnx (issue 14's kernel-predicting
+# denoiser trains outside models/, so that it does not join the zoo test
+# matrix before it earns its place); export.py and evaluate.py default to SHIPPED
+STAGED = ("kpcn16",)
+SHIPPED = [n for n in ZOO if n not in STAGED]
 
 ALBEDO_EPS = 0.01   # demodulation: irradiance = color / (min(albedo, 1) + eps)
 # Cycles' Denoising Albedo of an emitter or the sky is its emission (up to 210
@@ -144,7 +155,10 @@ class DenoiseUNet(nn.Module):
         self.dec = nn.ModuleList()
         for i in reversed(range(levels)):
             self.dec.append(nn.ModuleList([conv3(ch[i + 1] + ch[i], ch[i]), conv3(ch[i], ch[i])]))
-        self.out = conv3(ch[0], 3)
+        self.out = conv3(ch[0], self.out_channels())
+
+    def out_channels(self):
+        return 3
 
     @property
     def num_states(self):
@@ -157,9 +171,11 @@ class DenoiseUNet(nn.Module):
         return [torch.zeros(n, self.channels[i], h >> i, w >> i, device=device)
                 for i in range(self.num_states)]
 
-    def forward(self, color, albedo, normal, depth, roughness, *states):
+    def trunk(self, color, albedo, normal, depth, roughness, states, with_base):
+        """The U-Net: (last decoder features, new states, mod, irr_lin, base)."""
         x, mod, irr_lin = denoise_features(color, albedo, normal, depth, roughness)
-        if self.residual:
+        base = None
+        if with_base:
             base = box_base(irr_lin, depth, self.box3, self.box1)
             x = torch.cat([x, base], dim=1)
         skips, new_states = [], []
@@ -178,10 +194,52 @@ class DenoiseUNet(nn.Module):
             x = torch.cat([x, skips[i]], dim=1)
             x = F.leaky_relu(c1(x), SLOPE)
             x = F.leaky_relu(c2(x), SLOPE)
+        return x, new_states, mod, irr_lin, base
+
+    def forward(self, color, albedo, normal, depth, roughness, *states):
+        x, new_states, mod, irr_lin, base = self.trunk(color, albedo, normal, depth, roughness, states,
+                                                       self.residual)
         y = self.out(x)
         if self.residual:
             y = y + base
         out = torch.relu((torch.exp(y) - 1.0) * mod)          # inverse log1p, remodulate, clamp
+        return (out, *new_states)
+
+
+class KernelDenoise(DenoiseUNet):
+    """Kernel-predicting RDAE (KPCN, Bako et al. 2017, at small k): the RDAE
+    trunk (recurrent blocks at every encoder level, the box-filtered base as an
+    input), whose last 3x3 conv predicts k*k logits per pixel; Softmax over
+    them gives normalised weights, and KernelApply (kernel_apply.py) filters
+    the linear demodulated irradiance color / (min(albedo, 1) + eps) with them;
+    the result is remodulated.  So the output is a convex combination of
+    demodulated input pixels of the k x k window, times the albedo: it cannot
+    invent energy.  The logits start at zero (a k x k box filter).
+
+    residual=True adds 3 more output channels y_r, a log-space correction:
+    out = relu((exp(log1p(filtered) + y_r) - 1) * mod), starting at zero."""
+
+    def __init__(self, base=16, levels=4, kernel_size=5, residual=False):
+        if kernel_size < 1 or kernel_size % 2 == 0:
+            raise ValueError(f"kpcn: kernel_size {kernel_size} must be odd and positive")
+        self.kernel_size, self.kp_residual = kernel_size, residual
+        super().__init__(base=base, levels=levels, recurrent=True, residual=True)
+        nn.init.zeros_(self.out.weight)
+        nn.init.zeros_(self.out.bias)
+
+    def out_channels(self):
+        return self.kernel_size ** 2 + (3 if self.kp_residual else 0)
+
+    def forward(self, color, albedo, normal, depth, roughness, *states):
+        x, new_states, mod, irr_lin, _ = self.trunk(color, albedo, normal, depth, roughness, states, True)
+        y = self.out(x)
+        k2 = self.kernel_size ** 2
+        logits = y[:, :k2] if self.kp_residual else y
+        filt = kernel_apply(irr_lin, F.softmax(logits, dim=1), self.kernel_size)
+        if self.kp_residual:
+            out = torch.relu((torch.exp(torch.log(filt + 1.0) + y[:, k2:]) - 1.0) * mod)
+        else:
+            out = filt * mod                  # weights >= 0 and irr_lin >= 0: no clamp needed
         return (out, *new_states)
 
 
@@ -451,6 +509,8 @@ class Multifocal(nn.Module):
 def build(family, **kw):
     if family in ("rdae", "unet"):
         return DenoiseUNet(**kw)
+    if family == "kpcn":
+        return KernelDenoise(**kw)
     if family == "deepfocus":
         return DeepFocus(**kw)
     if family == "multifocal":

@@ -42,7 +42,12 @@ history go to --checkpoint (default data/checkpoints/<name>.ckpt), written
 atomically, and the --log history with it.  --resume continues from that
 checkpoint when it exists: the same schedule over the same total --minutes,
 counting the time already trained; without one it starts from the weights in
-models/<name>.pt with a fresh optimizer.
+<out-dir>/<name>.pt (default models/) with a fresh optimizer, or fresh weights
+when there is none.  --rescan-minutes adds denoising sequences that finished
+under --data since the start (a background render).
+
+kpcn* (models.KernelDenoise) trains as the other denoisers: the same windows,
+loss and schedule; only its output layer differs.
 """
 import argparse
 import json
@@ -383,6 +388,19 @@ def write_log(path, name, args, hist):
     os.replace(tmp, path)
 
 
+def rescan_sequences(droot, dirs, sampler, max_seqs=0):
+    """Adds sequences finished under droot since dirs was listed (a render
+    still writing in the background) to the sampler; dirs is extended."""
+    new = [d for d in D.list_sequences(droot) if d not in dirs]
+    if max_seqs:
+        new = new[:max(0, max_seqs - len(dirs))]
+    for d in new:
+        sampler.seqs.append(D.load_sequence(d))
+        dirs.append(d)
+    if new:
+        print(f"[train] rescan: {len(new)} new sequences, {len(dirs)} in all", flush=True)
+
+
 # --- main ------------------------------------------------------------------------------
 
 def main():
@@ -402,6 +420,8 @@ def main():
     ap.add_argument("--loss-space", choices=["log", "tm"], default="log",
                     help="DeepFocus, multifocal: the loss in log1p or in the metrics' tone-mapped space")
     ap.add_argument("--max-seqs", type=int, default=0)
+    ap.add_argument("--rescan-minutes", type=float, default=0,
+                    help="denoisers: every so often add sequences finished under --data since the start")
     ap.add_argument("--log", default=None)
     ap.add_argument("--no-export", action="store_true")
     ap.add_argument("--resume", action="store_true",
@@ -445,7 +465,11 @@ def main():
           f"{vroot} (loaded in {time.time() - t_load:.1f}s)", flush=True)
 
     resumed = a.resume and os.path.exists(ckpt)
-    model = Z.load_zoo(a.name) if a.resume and not resumed else Z.build_zoo(a.name)
+    start_pt = os.path.join(a.out_dir, a.name + ".pt")
+    if a.resume and not resumed and not os.path.exists(start_pt):
+        print(f"[train] {a.name}: no {ckpt} and no {start_pt}: starting from fresh weights", flush=True)
+    model = Z.load_zoo(a.name, start_pt) if a.resume and not resumed and os.path.exists(start_pt) \
+        else Z.build_zoo(a.name)
     model.train()
     opt = torch.optim.Adam(model.parameters(), lr=a.lr, betas=(0.9, 0.99))
     hist, step, ema, done = [], 0, None, 0.0
@@ -456,6 +480,7 @@ def main():
     t0 = time.time() - done                    # the schedule counts the time already trained
     next_eval = 0.0 if not hist else hist[-1]["t"] + max(60.0, budget / 8)
     next_ckpt = done + a.ckpt_minutes * 60.0
+    next_scan = done + a.rescan_minutes * 60.0
     evaluate = evaluate_multifocal if multifocal else evaluate_focus if focus else evaluate_denoiser
     bar = Progress(f"[train] {a.name}", budget, "steps")
     while True:
@@ -494,6 +519,9 @@ def main():
             bar.clear()
             print(f"[eval] {a.name} {json.dumps(ev)}", flush=True)
             next_eval = el + max(60.0, budget / 8)
+        if a.rescan_minutes > 0 and not (focus or multifocal) and el >= next_scan:
+            rescan_sequences(droot, dirs, sampler, a.max_seqs)
+            next_scan = el + a.rescan_minutes * 60.0
         if el >= next_ckpt:
             save_checkpoint(ckpt, model, opt, sampler, step, el, hist, ema)
             write_log(a.log, a.name, a, hist)
