@@ -428,6 +428,8 @@ def main():
                     help="continue from --checkpoint if it exists, else start from models/<name>.pt")
     ap.add_argument("--checkpoint", default=None, help="default data/checkpoints/<name>.ckpt")
     ap.add_argument("--ckpt-minutes", type=float, default=2.0)
+    ap.add_argument("--eval-minutes", type=float, default=0,
+                    help="validation interval (default max(1, --minutes / 8) minutes)")
     ap.add_argument("--out-dir", default=Z.MODELS_DIR, help="where <name>.pt/.onnx go")
     ap.add_argument("--note", default="", help="appended to the .pt's `trained` field (e.g. 'smoke model')")
     a = ap.parse_args()
@@ -478,7 +480,8 @@ def main():
         print(f"[train] {a.name}: resumed from {ckpt} at step {step}, {done:.0f}s trained", flush=True)
     budget = a.minutes * 60.0
     t0 = time.time() - done                    # the schedule counts the time already trained
-    next_eval = 0.0 if not hist else hist[-1]["t"] + max(60.0, budget / 8)
+    eval_every = a.eval_minutes * 60.0 if a.eval_minutes > 0 else max(60.0, budget / 8)
+    next_eval = 0.0 if not hist else hist[-1]["t"] + eval_every
     next_ckpt = done + a.ckpt_minutes * 60.0
     next_scan = done + a.rescan_minutes * 60.0
     evaluate = evaluate_multifocal if multifocal else evaluate_focus if focus else evaluate_denoiser
@@ -518,7 +521,7 @@ def main():
             hist.append(ev)
             bar.clear()
             print(f"[eval] {a.name} {json.dumps(ev)}", flush=True)
-            next_eval = el + max(60.0, budget / 8)
+            next_eval = el + eval_every
         if a.rescan_minutes > 0 and not (focus or multifocal) and el >= next_scan:
             rescan_sequences(droot, dirs, sampler, a.max_seqs)
             next_scan = el + a.rescan_minutes * 60.0
