@@ -127,7 +127,8 @@ def export(model, path, name, extra_meta=None, h=64, w=96):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         torch.onnx.export(model, args, tmp, opset_version=13, do_constant_folding=True,
-                          input_names=ins, output_names=outs, dynamic_axes=dyn, custom_opsets=CUSTOM_OPSETS)
+                          input_names=ins, output_names=outs, dynamic_axes=dyn,
+                          custom_opsets=CUSTOM_OPSETS if isinstance(model, Z.KernelDenoise) else None)
     m = onnx.load(tmp)
     fix_static_dims(m, model, args)
     del m.metadata_props[:]
