@@ -49,7 +49,7 @@ def input_names(name):
     if family(name) == "deepfocus":
         return ["color", "depth", "focus", "aperture", "focal_px"]
     names = ["color", "albedo", "normal", "depth", "roughness"]
-    if family(name) == "rdae":
+    if family(name) in ("rdae", "kpcn"):  # recurrent denoisers
         names += [f"state_in.{k}" for k in range(Z.ZOO[name][1]["levels"] + 1)]
     return names
 
@@ -84,7 +84,7 @@ def _inputs_at(name, model, seq, t, h, w):
         focal_px = np.full((1, 1, 1, 1), Z.ZOO_FOCAL_PX, np.float32)  # the fixture's camera and pixel scale
         return [_tile(color, h, w), _tile(depth, h, w), focus, aperture, focal_px]
     ins = [_tile(x, h, w) for x in _frame(seq, t)]
-    if family(name) == "rdae":
+    if family(name) in ("rdae", "kpcn"):  # recurrent denoisers
         for k, s in enumerate(_states_before(model, seq, t)):
             ins.append(_tile(s, h >> k, w >> k))
     return [np.ascontiguousarray(x, dtype=np.float32) for x in ins]
