@@ -300,7 +300,7 @@ static void composite(const fv_foveated *f, int gx, int gy, int k, int channels,
   const fv_fovea_rings rings = rings_of(f);
   fv_fovea_layer layers[FV_MAX_RINGS];
   for (int j = 0; j < f->num_rings; j++) layers[j] = ring_layer(f, j, k);
-  fv_fovea_composite(&rings, &f->win, gx, gy, channels, fov, layers, out);
+  fv_fovea_composite(&rings, &f->win, gx, gy, channels, fov, layers, out, NULL);
 }
 
 int64_t fv_foveated_output_count(const fv_foveated *f, int k, int64_t d[4]) {

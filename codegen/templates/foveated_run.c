@@ -7,7 +7,8 @@
  *   --gaze-file F     the gaze per frame, one 'X,Y' a line (the last repeats)
  *   --fovea-radius PX the disc's radius instead of the compiled one; its need must fit the
  *                     compiled window (a larger one is an error: recompile with --fovea-radius)
- *   --times           print each frame's time per path
+ *   --times           print each frame's wall time, its thread CPU time (cpu_ms) and that
+ *                     CPU time per part (each path, gather, state, composite)
  * Each frame prints `foveal region x0,y0,x1,y1`: the window the full network
  * computed, clipped to the frame.  Memory is allocated once at start-up. */
 #include <errno.h>
@@ -52,6 +53,13 @@ static double now_ms(void) {
   return ts.tv_sec * 1e3 + ts.tv_nsec * 1e-6;
 }
 
+/* This thread's CPU time: the frame's cost on a loaded machine, where the wall clock counts waiting. */
+static double cpu_ms(void) {
+  struct timespec ts;
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+  return ts.tv_sec * 1e3 + ts.tv_nsec * 1e-6;
+}
+
 static int path_init(path_run *r, const fv_fovea_path *p) {
   const fv_model *m = p->model;
   r->p = p;
@@ -70,9 +78,9 @@ static int path_init(path_run *r, const fv_fovea_path *p) {
 }
 
 static int path_run_once(path_run *r) {
-  const double t0 = now_ms();
+  const double t0 = cpu_ms();
   const int rc = r->p->model->run(r->ctx, (const float *const *)r->in, r->out);
-  r->ms += now_ms() - t0;
+  r->ms += cpu_ms() - t0;
   if (rc) fprintf(stderr, "foveated_run: the %s path failed (%d)\n", r->p->name, rc);
   return rc;
 }
@@ -96,6 +104,61 @@ static void state_write(path_run *r, int j, const float *src) {
   else memcpy(at, src, n * sizeof *src);
 }
 
+/* The full-frame state as int8 in the window path's own quantization q_w,
+ * used when every path stores the state as int8.  The float state is only
+ * ever read through q_w (the window's gather), so keeping q_w of each value
+ * gives the same bits without the per-frame dequantize and quantize:
+ * back[v] = q_w(dq_w(v)) for the window's values, from_ring[v] = q_w(dq_r(v))
+ * for the refresh from ring 1's, both indexed by (uint8_t)v. */
+typedef struct state_s8 {
+  int8_t *full;
+  int8_t back[256], from_ring[256];
+  int back_identity;  /* back[v] == v for every v: write back by memcpy */
+} state_s8;
+
+/* tab[(uint8_t)v] = the value v of `from` requantized into `to`, as the float state would give. */
+static void requant_table(const fv_fovea_state *from, const fv_fovea_state *to, int8_t tab[256]) {
+  int8_t v[256];
+  float f[256];
+  for (int i = 0; i < 256; i++) v[i] = (int8_t)(i < 128 ? i : i - 256);
+  fv_dequantize_s8_ref(v, 256, from->scale, from->zero_point, f);
+  fv_quantize_s8_ref(f, 256, to->scale, to->zero_point, tab);
+}
+
+static int clampi(int v, int lo, int hi) { return v < lo ? lo : v > hi ? hi : v; }
+
+/* fv_window_gather on int8 planes. */
+static void gather_s8(const fv_window *win, int channels, const int8_t *frame, int8_t *window) {
+  const int in0 = clampi(-win->x0, 0, win->w), in1 = clampi(win->frame_w - win->x0, in0, win->w);
+  for (int c = 0; c < channels; c++)
+    for (int y = 0; y < win->h; y++) {
+      const int8_t *src = frame + ((size_t)c * win->frame_h + clampi(win->y0 + y, 0, win->frame_h - 1)) * win->frame_w;
+      int8_t *dst = window + ((size_t)c * win->h + y) * win->w;
+      for (int x = 0; x < in0; x++) dst[x] = src[0];
+      memcpy(dst + in0, src + win->x0 + in0, (size_t)(in1 - in0));
+      for (int x = in1; x < win->w; x++) dst[x] = src[win->frame_w - 1];
+    }
+}
+
+/* fv_window_scatter on int8 planes, each value through tab (NULL: as it is). */
+static void scatter_s8(const fv_window *win, int channels, const int8_t *window, const int8_t *tab, int8_t *frame, int x0,
+                       int y0, int x1, int y1) {
+  const int wx1 = win->x0 + win->w < win->frame_w ? win->x0 + win->w : win->frame_w;
+  const int wy1 = win->y0 + win->h < win->frame_h ? win->y0 + win->h : win->frame_h;
+  const int wx0 = win->x0 > 0 ? win->x0 : 0, wy0 = win->y0 > 0 ? win->y0 : 0;
+  x0 = x0 > wx0 ? x0 : wx0, x1 = x1 < wx1 ? x1 : wx1;
+  y0 = y0 > wy0 ? y0 : wy0, y1 = y1 < wy1 ? y1 : wy1;
+  if (x0 >= x1 || y0 >= y1) return;
+  for (int c = 0; c < channels; c++)
+    for (int y = y0; y < y1; y++) {
+      int8_t *dst = frame + ((size_t)c * win->frame_h + y) * win->frame_w + x0;
+      const int8_t *src = window + ((size_t)c * win->h + (y - win->y0)) * win->w + (x0 - win->x0);
+      if (!tab) memcpy(dst, src, (size_t)(x1 - x0));
+      else
+        for (int x = 0; x < x1 - x0; x++) dst[x] = tab[(uint8_t)src[x]];
+    }
+}
+
 /* Everything a frame needs, allocated once. */
 typedef struct foveated {
   const fv_fovea_plan *plan;
@@ -103,11 +166,40 @@ typedef struct foveated {
   path_run window, ring[FV_FOVEA_MAX_RINGS];
   float *frame_in[MAX_IO], *frame_out[MAX_IO];
   float *state[MAX_STATES];   /* the full-frame state, at each state's scale of the padded frame */
+  state_s8 *s8;               /* instead of state[] when every path stores the state as int8 */
   float *buf, *low;           /* one state plane set; one ring input at 1/S */
+  float *scratch;             /* the composite's (fv_fovea_composite_scratch) */
   int *age;
   fv_window win;
   double gather_ms, state_ms, composite_ms;  /* summed over frames: the work around the paths */
 } foveated;
+
+/* Whether the full-frame state can be int8 (state_s8): every state stored as
+ * int8 by the window and, where the refresh reads it, by ring 1. */
+static int states_all_s8(const fv_fovea_plan *plan) {
+  const int ring = plan->rings.num_rings && plan->state_refresh >= 0;
+  for (int j = 0; j < plan->num_states; j++)
+    if (plan->window.states[j].storage != FV_FOVEA_S8 || (ring && plan->ring[0].states[j].storage != FV_FOVEA_S8))
+      return 0;
+  return plan->num_states > 0;
+}
+
+/* State j's int8 full-frame plane, starting as q_w(0) (the float state starts at zero), and its tables. */
+static int state_s8_init(state_s8 *t, const fv_fovea_plan *plan, int j) {
+  const fv_fovea_state *ws = &plan->window.states[j];
+  const int s = plan->state_scale[j];
+  const size_t n = (size_t)ws->channels * (plan->pad_h / s) * (plan->pad_w / s);  /* as the float state's */
+  const float zero = 0;
+  int8_t q0;
+  if (!(t->full = malloc(n + 1))) return fprintf(stderr, "foveated_run: cannot allocate the state (%zu bytes)\n", n), 1;
+  fv_quantize_s8_ref(&zero, 1, ws->scale, ws->zero_point, &q0);
+  memset(t->full, q0, n);
+  requant_table(ws, ws, t->back);
+  t->back_identity = 1;
+  for (int i = 0; i < 256; i++) t->back_identity &= t->back[i] == (int8_t)(i < 128 ? i : i - 256);
+  if (plan->rings.num_rings && plan->state_refresh >= 0) requant_table(&plan->ring[0].states[j], ws, t->from_ring);
+  return 0;
+}
 
 static int foveated_init(foveated *f, const fv_fovea_plan *plan) {
   memset(f, 0, sizeof *f);
@@ -128,10 +220,12 @@ static int foveated_init(foveated *f, const fv_fovea_plan *plan) {
   for (int i = 0; i < m->num_outputs; i++)
     if (!(f->frame_out[i] = alloc_floats(channels(&m->outputs[i]) * frame, m->outputs[i].name))) return 1;
   size_t state_most = 1;
+  if (states_all_s8(plan) && !(f->s8 = calloc((size_t)plan->num_states, sizeof *f->s8))) return 1;
   for (int j = 0; j < plan->num_states; j++) {
     const int s = plan->state_scale[j];
     const fv_fovea_state *ws = &plan->window.states[j];
-    if (!(f->state[j] = alloc_floats((size_t)ws->channels * (plan->pad_h / s) * (plan->pad_w / s), "the state"))) return 1;
+    const size_t n = (size_t)ws->channels * (plan->pad_h / s) * (plan->pad_w / s);
+    if (f->s8 ? state_s8_init(&f->s8[j], plan, j) : !(f->state[j] = alloc_floats(n, "the state"))) return 1;
     const fv_fovea_path *paths[2] = {&plan->window, &plan->ring[0]};  /* the refresh reads ring 1's */
     for (int k = 0; k < (plan->rings.num_rings ? 2 : 1); k++) {
       const size_t n = (size_t)paths[k]->states[j].channels * paths[k]->states[j].h * paths[k]->states[j].w;
@@ -141,6 +235,11 @@ static int foveated_init(foveated *f, const fv_fovea_plan *plan) {
   const size_t blocks = (size_t)(plan->pad_w / plan->align) * (plan->pad_h / plan->align);
   if (!(f->buf = alloc_floats(state_most, "the state buffer")) || !(f->low = alloc_floats(most, "the ring input")) ||
       !(f->age = calloc(blocks + 1, sizeof *f->age)))
+    return 1;
+  int out_most = 1;
+  for (int i = 0; i < m->num_outputs; i++)
+    if (channels(&m->outputs[i]) > out_most) out_most = channels(&m->outputs[i]);
+  if (!(f->scratch = alloc_floats(fv_fovea_composite_scratch(out_most, plan->frame_w), "the composite's scratch")))
     return 1;
   for (size_t b = 0; b < blocks; b++) f->age[b] = 1 << 20;  /* never written: older than any refresh */
   return 0;
@@ -162,6 +261,12 @@ static void write_back_state(foveated *f) {
   for (int j = 0; j < plan->num_states; j++) {
     const int s = plan->state_scale[j];
     const fv_window sw = state_window(f, j);
+    if (f->s8) {
+      const state_s8 *t = &f->s8[j];
+      scatter_s8(&sw, plan->window.states[j].channels, (const int8_t *)(f->window.state + plan->window.states[j].offset),
+                 t->back_identity ? NULL : t->back, t->full, r[0] / s, r[1] / s, r[2] / s, r[3] / s);
+      continue;
+    }
     state_read(&f->window, j, f->buf);
     fv_window_scatter(&sw, plan->window.states[j].channels, f->buf, f->state[j], r[0] / s, r[1] / s, r[2] / s, r[3] / s);
   }
@@ -170,6 +275,13 @@ static void write_back_state(foveated *f) {
   if (plan->state_refresh < 0) return;
   for (int j = 0; j < plan->num_states; j++) {
     const fv_fovea_state *rs = &plan->ring[0].states[j];
+    if (f->s8) {
+      fv_fovea_refresh_state_s8(f->age, bw, bh, a, plan->state_refresh, rs->channels, plan->pad_h / plan->state_scale[j],
+                                plan->pad_w / plan->state_scale[j], plan->state_scale[j],
+                                (const int8_t *)(f->ring[0].state + rs->offset), rs->h, rs->w, plan->ring[0].scale,
+                                f->s8[j].from_ring, f->s8[j].full);
+      continue;
+    }
     state_read(&f->ring[0], j, f->buf);
     fv_fovea_refresh_state(f->age, bw, bh, a, plan->state_refresh, rs->channels, plan->pad_h / plan->state_scale[j],
                            plan->pad_w / plan->state_scale[j], plan->state_scale[j], f->buf, rs->h, rs->w,
@@ -188,29 +300,34 @@ static int foveated_frame(foveated *f, int gx, int gy) {
     return 2;
   }
   f->win = (fv_window){x0, y0, plan->window.w, plan->window.h, plan->frame_w, plan->frame_h};
-  double t0 = now_ms();
+  double t0 = cpu_ms();
   for (int i = 0; i < m->num_inputs; i++) fv_window_gather(&f->win, channels(&m->inputs[i]), f->frame_in[i], f->window.in[i]);
   for (int j = 0; j < plan->num_states; j++) {
     const fv_window sw = state_window(f, j);
+    if (f->s8) {
+      int8_t *block = (int8_t *)(f->window.state + plan->window.states[j].offset);
+      gather_s8(&sw, plan->window.states[j].channels, f->s8[j].full, block);
+      continue;
+    }
     fv_window_gather(&sw, plan->window.states[j].channels, f->state[j], f->buf);
     state_write(&f->window, j, f->buf);
   }
-  f->gather_ms += now_ms() - t0;
+  f->gather_ms += cpu_ms() - t0;
   if (path_run_once(&f->window)) return 1;
   for (int k = 0; k < f->rings.num_rings; k++) {
     path_run *r = &f->ring[k];
-    t0 = now_ms();
+    t0 = cpu_ms();
     for (int i = 0; i < m->num_inputs; i++) {
       const fv_window lw = {0, 0, r->p->w, r->p->h, r->p->low_w, r->p->low_h};  /* padded by edge repeat */
       fv_fovea_box_down(channels(&m->inputs[i]), f->frame_in[i], plan->frame_w, plan->frame_h, r->p->scale, f->low);
       fv_window_gather(&lw, channels(&m->inputs[i]), f->low, r->in[i]);
     }
-    f->gather_ms += now_ms() - t0;
+    f->gather_ms += cpu_ms() - t0;
     if (path_run_once(r)) return 1;
   }
-  t0 = now_ms();
+  t0 = cpu_ms();
   write_back_state(f);
-  const double t1 = now_ms();
+  const double t1 = cpu_ms();
   f->state_ms += t1 - t0;
   for (int o = 0; o < m->num_outputs; o++) {
     fv_fovea_layer layers[FV_FOVEA_MAX_RINGS];
@@ -218,9 +335,10 @@ static int foveated_frame(foveated *f, int gx, int gy) {
       const fv_fovea_path *p = f->ring[k].p;
       layers[k] = (fv_fovea_layer){f->ring[k].out[o], 0, p->scale, p->low_w, p->low_h, p->w, p->h};
     }
-    fv_fovea_composite(&f->rings, &f->win, gx, gy, channels(&m->outputs[o]), f->window.out[o], layers, f->frame_out[o]);
+    fv_fovea_composite(&f->rings, &f->win, gx, gy, channels(&m->outputs[o]), f->window.out[o], layers, f->frame_out[o],
+                       f->scratch);
   }
-  f->composite_ms += now_ms() - t1;
+  f->composite_ms += cpu_ms() - t1;
   return 0;
 }
 
@@ -344,7 +462,8 @@ int main(int argc, char **argv) {
       rc = load_input(&m->inputs[i], (size_t)channels(&m->inputs[i]) * plan->frame_w * plan->frame_h, path, f.frame_in[i]);
     }
     if (!rc) rc = next_gaze(gaze_file, plan, (int)n, &gx, &gy);
-    const double t0 = now_ms(), w0 = f.window.ms, r0 = f.ring[0].ms, g0 = f.gather_ms, s0 = f.state_ms, c0 = f.composite_ms;
+    const double t0 = now_ms(), cpu0 = cpu_ms(), w0 = f.window.ms, r0 = f.ring[0].ms, g0 = f.gather_ms, s0 = f.state_ms;
+    const double c0 = f.composite_ms;
     if (!rc) rc = foveated_frame(&f, gx, gy);
     if (rc) break;
     total += now_ms() - t0;
@@ -352,8 +471,8 @@ int main(int argc, char **argv) {
     printf("foveal region %d,%d,%d,%d\n", f.win.x0, f.win.y0, x1 < plan->frame_w ? x1 : plan->frame_w,
            y1 < plan->frame_h ? y1 : plan->frame_h);
     if (times)
-      printf("time_ms %.4f window %.4f ring1 %.4f gather %.4f state %.4f composite %.4f\n", now_ms() - t0, f.window.ms - w0,
-             f.ring[0].ms - r0, f.gather_ms - g0, f.state_ms - s0, f.composite_ms - c0);
+      printf("time_ms %.4f window %.4f ring1 %.4f gather %.4f state %.4f composite %.4f cpu_ms %.4f\n", now_ms() - t0,
+             f.window.ms - w0, f.ring[0].ms - r0, f.gather_ms - g0, f.state_ms - s0, f.composite_ms - c0, cpu_ms() - cpu0);
     char dir[4096];
     const char *base = frames ? strrchr(gl.gl_pathv[n], '/') : NULL;
     if (frames) snprintf(dir, sizeof dir, "%s/%s", out, base ? base + 1 : gl.gl_pathv[n]);

@@ -3,6 +3,7 @@
 
 #include <math.h>
 #include <stddef.h>
+#include <string.h>
 
 static int imin(int a, int b) { return a < b ? a : b; }
 static int imax(int a, int b) { return a > b ? a : b; }
@@ -31,6 +32,20 @@ int fv_fovea_ring_of(const fv_fovea_rings *r, int64_t d2, float *w) {
 
 /* Each box sums its rows top to bottom, each row left to right, so a row of
  * boxes is summed in dst itself, one source row at a time, in that order. */
+/* A source row added into a row of `full` boxes s wide, in order; inlined
+ * with s a constant where it is one, so the loop vectorises across boxes. */
+static inline void box_row_add(float *restrict d, const float *restrict row, int full, int s) {
+  for (int x = 0; x < full; x++)
+    for (int u = 0; u < s; u++) d[x] += row[x * s + u];
+}
+
+static void box_row(float *restrict d, const float *restrict row, int full, int s) {
+  if (s == 2) box_row_add(d, row, full, 2);
+  else if (s == 4) box_row_add(d, row, full, 4);
+  else if (s == 8) box_row_add(d, row, full, 8);
+  else box_row_add(d, row, full, s);
+}
+
 void fv_fovea_box_down(int channels, const float *src, int frame_w, int frame_h, int s, float *dst) {
   const int low_w = (frame_w + s - 1) / s, low_h = (frame_h + s - 1) / s, full = frame_w / s;  /* full: boxes s wide */
   for (int c = 0; c < channels; c++)
@@ -40,8 +55,7 @@ void fv_fovea_box_down(int channels, const float *src, int frame_w, int frame_h,
       for (int x = 0; x < low_w; x++) d[x] = 0;
       for (int v = y * s; v < y1; v++) {
         const float *row = src + ((size_t)c * frame_h + v) * frame_w;
-        for (int x = 0; x < full; x++)
-          for (int u = 0; u < s; u++) d[x] += row[x * s + u];
+        box_row(d, row, full, s);
         for (int x = full; x < low_w; x++)
           for (int u = x * s; u < frame_w; u++) d[x] += row[u];
       }
@@ -123,19 +137,78 @@ static void outer_run(const fv_fovea_layer *l, const layer_row *row, int fw, siz
   }
 }
 
+size_t fv_fovea_composite_scratch(int channels, int frame_w) { return (size_t)(2 * channels + 3) * (size_t)frame_w; }
+
+/* The last ring's upsample, separably, with a scratch of
+ * fv_fovea_composite_scratch floats: the column taps once, each row of the
+ * ring's output interpolated along x once (two kept: the rows of the taps
+ * above and below), then each frame row their blend along y.  The same
+ * operations in the same order as tap_value, so the same bits. */
+typedef struct outer_rows {
+  const fv_fovea_layer *l;
+  int fw, channels, log2_s, have[2];
+  int *x0, *x1;
+  float *fx, *h[2];  /* h[k]: channels rows of fw, the ring row have[k] along x */
+} outer_rows;
+
+static outer_rows outer_rows_init(const fv_fovea_layer *l, int channels, int fw, float *scratch) {
+  outer_rows o = {l, fw, channels, log2_of(l->scale), {-1, -1}, (int *)scratch, (int *)scratch + fw, scratch + 2 * fw,
+                  {scratch + 3 * fw, scratch + 3 * fw + (size_t)channels * fw}};
+  for (int x = 0; x < fw; x++) bilinear_tap(x, l->scale, o.log2_s, l->low_w, &o.x0[x], &o.x1[x], &o.fx[x]);
+  return o;
+}
+
+/* Ring row iy along x: the slot that holds it, else computed into a slot other than `keep`. */
+static const float *outer_row(outer_rows *o, int iy, int keep) {
+  for (int k = 0; k < 2; k++)
+    if (o->have[k] == iy) return o->h[k];
+  const int k = keep == 0 ? 1 : 0;  /* keep: the slot the other tap reads, or -1 */
+  const size_t plane = (size_t)o->l->pw * o->l->ph;
+  for (int c = 0; c < o->channels; c++) {
+    const float *restrict p = o->l->data + c * plane + (size_t)iy * o->l->pw;
+    float *restrict h = o->h[k] + (size_t)c * o->fw;
+    for (int x = 0; x < o->fw; x++) h[x] = p[o->x0[x]] * (1 - o->fx[x]) + p[o->x1[x]] * o->fx[x];
+  }
+  o->have[k] = iy;
+  return o->h[k];
+}
+
+/* Pixels [x0, x1) of frame row y: the last ring's upsample alone. */
+static void outer_span(const float *top, const float *bot, float fy, int fw, size_t plane, int channels, int y, int x0,
+                       int x1, float *out) {
+  for (int c = 0; c < channels; c++) {
+    const float *restrict t = top + (size_t)c * fw, *restrict b = bot + (size_t)c * fw;
+    float *restrict o = out + c * plane + (size_t)y * fw;
+    for (int x = x0; x < x1; x++) o[x] = t[x] * (1 - fy) + b[x] * fy;
+  }
+}
+
 void fv_fovea_composite(const fv_fovea_rings *r, const fv_window *win, int gx, int gy, int channels, const float *fov,
-                        const fv_fovea_layer *layers, float *out) {
+                        const fv_fovea_layer *layers, float *out, float *scratch) {
   const int fw = win->frame_w, fh = win->frame_h, last = r->num_rings - 1;
   const size_t plane = (size_t)fw * fh, wplane = (size_t)win->w * win->h;
   /* beyond this radius every pixel is the last ring's alone (fv_fovea_ring_of: past its inner seam) */
   const int64_t reach = (last > 0 ? r->outer[last - 1] : r->radius) + r->blend;
+  const int fast = scratch && !layers[last].direct;
+  outer_rows fast_rows = {0};
+  if (fast) fast_rows = outer_rows_init(&layers[last], channels, fw, scratch);
   for (int y = 0; y < fh; y++) {
     layer_row rows[FV_FOVEA_MAX_RINGS];
     for (int k = 0; k < r->num_rings; k++) rows[k] = row_of(&layers[k], fw, y);
     const int half = half_span(reach, y - gy);
     const int xa = half < 0 ? fw : gx - half < 0 ? 0 : gx - half, xb = half < 0 ? fw : gx + half + 1 > fw ? fw : gx + half + 1;
-    outer_run(&layers[last], &rows[last], fw, plane, channels, y, 0, xa, out);
-    outer_run(&layers[last], &rows[last], fw, plane, channels, y, xb, fw, out);
+    if (fast) {
+      int y0, y1;
+      float fy;
+      bilinear_tap(y, layers[last].scale, fast_rows.log2_s, layers[last].low_h, &y0, &y1, &fy);
+      const float *top = outer_row(&fast_rows, y0, -1);
+      const float *bot = outer_row(&fast_rows, y1, top == fast_rows.h[0] ? 0 : 1);
+      outer_span(top, bot, fy, fw, plane, channels, y, 0, xa, out);
+      outer_span(top, bot, fy, fw, plane, channels, y, xb, fw, out);
+    } else {
+      outer_run(&layers[last], &rows[last], fw, plane, channels, y, 0, xa, out);
+      outer_run(&layers[last], &rows[last], fw, plane, channels, y, xb, fw, out);
+    }
     for (int x = xa; x < xb; x++) {
       const int64_t dx = x - gx, dy = y - gy;
       float w;
@@ -188,6 +261,32 @@ void fv_fovea_refresh_state(const int *age, int bw, int bh, int align, int refre
         const float *src = ring_state + ((size_t)c * rh + ry) * rw;
         float *dst = state + ((size_t)c * h + y) * w;
         for (int x = bx * side; x < (bx + 1) * side; x++) dst[x] = src[imin(x >> k, rw - 1)];
+      }
+    }
+  }
+}
+
+/* Runs of stale blocks along a row; a row that reads the same ring row as
+ * the one above it in the same block row copies that row's runs. */
+void fv_fovea_refresh_state_s8(const int *age, int bw, int bh, int align, int refresh, int channels, int h, int w, int s,
+                               const int8_t *ring_state, int rh, int rw, int ring_scale, const int8_t table[256],
+                               int8_t *state) {
+  const int side = align / s, k = log2_of(ring_scale);
+  for (int y = 0; y < bh * side && y < h; y++) {
+    const int *ages = age + (size_t)(y / side) * bw, ry = imin(y >> k, rh - 1);
+    const int same_as_above = y % side && ry == imin((y - 1) >> k, rh - 1);
+    for (int b0 = 0, b1; b0 < bw; b0 = b1) {
+      for (b1 = b0 + 1; b1 < bw && (ages[b1] > refresh) == (ages[b0] > refresh); b1++) {}
+      if (ages[b0] <= refresh) continue;
+      const int x0 = b0 * side, x1 = imin(b1 * side, w);
+      for (int c = 0; c < channels; c++) {
+        int8_t *dst = state + ((size_t)c * h + y) * w;
+        if (same_as_above) {
+          memcpy(dst + x0, dst - w + x0, (size_t)(x1 - x0));
+          continue;
+        }
+        const int8_t *src = ring_state + ((size_t)c * rh + ry) * rw;
+        for (int x = x0; x < x1; x++) dst[x] = table[(uint8_t)src[imin(x >> k, rw - 1)]];
       }
     }
   }

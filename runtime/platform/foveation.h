@@ -8,6 +8,7 @@
 #ifndef FV_FOVEATION_H
 #define FV_FOVEATION_H
 
+#include <stddef.h>
 #include <stdint.h>
 
 #include "fovea/model.h"
@@ -43,7 +44,12 @@ void fv_fovea_box_down(int channels, const float *src, int frame_w, int frame_h,
  * win->h per channel) inside the disc around (gx, gy), layers[k] in ring k,
  * the ramps between them. */
 void fv_fovea_composite(const fv_fovea_rings *r, const fv_window *win, int gx, int gy, int channels, const float *fov,
-                        const fv_fovea_layer *layers, float *out);
+                        const fv_fovea_layer *layers, float *out, float *scratch);
+
+/* The floats of the optional scratch of fv_fovea_composite (NULL: none). With
+ * it, the pixels beyond every seam are upsampled row by row, separably: the
+ * same bits, computed faster. */
+size_t fv_fovea_composite_scratch(int channels, int frame_w);
 
 /* The window's origin on one axis, from the need offsets of every phase of
  * the seed against the grid (computed at compile time with fv_region_need):
@@ -72,6 +78,12 @@ void fv_fovea_age_blocks(int *age, int bw, int bh, int align, int x0, int y0, in
  * rh x rw, at 1/ring_scale of the state's scale), nearest upsampled. */
 void fv_fovea_refresh_state(const int *age, int bw, int bh, int align, int refresh, int channels, int h, int w, int s,
                             const float *ring_state, int rh, int rw, int ring_scale, float *state);
+
+/* The same on int8 planes, each of ring 0's values v taken as table[(uint8_t)v]
+ * (the generated runner's int8 state: its requantization into the window's). */
+void fv_fovea_refresh_state_s8(const int *age, int bw, int bh, int align, int refresh, int channels, int h, int w, int s,
+                               const int8_t *ring_state, int rh, int rw, int ring_scale, const int8_t table[256],
+                               int8_t *state);
 
 /* A compiled foveated configuration (fovea compile --foveated, the
  * generated foveated.c): what the runner (foveated_run.c) needs besides
