@@ -30,8 +30,6 @@ int fv_fovea_ring_of(const fv_fovea_rings *r, int64_t d2, float *w) {
   return r->num_rings - 1;
 }
 
-/* Each box sums its rows top to bottom, each row left to right, so a row of
- * boxes is summed in dst itself, one source row at a time, in that order. */
 /* A source row added into a row of `full` boxes s wide, in order; inlined
  * with s a constant where it is one, so the loop vectorises across boxes. */
 static inline void box_row_add(float *restrict d, const float *restrict row, int full, int s) {
@@ -46,6 +44,8 @@ static void box_row(float *restrict d, const float *restrict row, int full, int 
   else box_row_add(d, row, full, s);
 }
 
+/* Each box sums its rows top to bottom, each row left to right, so a row of
+ * boxes is summed in dst itself, one source row at a time, in that order. */
 void fv_fovea_box_down(int channels, const float *src, int frame_w, int frame_h, int s, float *dst) {
   const int low_w = (frame_w + s - 1) / s, low_h = (frame_h + s - 1) / s, full = frame_w / s;  /* full: boxes s wide */
   for (int c = 0; c < channels; c++)
