@@ -11,9 +11,33 @@ FOVEA = os.environ.get("FOVEA_BIN", os.path.join(ROOT, "build", "host", "fovea")
 _tests = []
 
 
+_weights = {}  # test name -> seconds it took in CI; unlisted tests weigh 1
+
+
 def test(fn):
     _tests.append(fn)
     return fn
+
+
+def weight(seconds):
+    """A long test's measured CI time, so FVTEST_SHARD can balance shards by
+    time rather than by count (put it under @test)."""
+    def mark(fn):
+        _weights[fn.__name__] = seconds
+        return fn
+    return mark
+
+
+def shard_members(tests, shards):
+    """Longest first, each test goes to the shard with the least time so far
+    (ties to the lowest shard): a plain, deterministic balance."""
+    load = [0.0] * shards
+    member = {}
+    for fn in sorted(tests, key=lambda f: -_weights.get(f.__name__, 1)):
+        k = load.index(min(load))
+        member[fn.__name__] = k
+        load[k] += _weights.get(fn.__name__, 1)
+    return member
 
 
 _known = {}
@@ -92,9 +116,10 @@ def main():
     passed = failed = 0
     names = []
     only = [n for n in os.environ.get("FVTEST_ONLY", "").split(",") if n]  # FVTEST_ONLY=a,b: run just those
-    shard, shards = shard_of(os.environ.get("FVTEST_SHARD", "1/1"))  # K/N: every Nth test from the Kth
-    for i, fn in enumerate(_tests):
-        if (only and fn.__name__ not in only) or i % shards != shard - 1:
+    shard, shards = shard_of(os.environ.get("FVTEST_SHARD", "1/1"))  # K/N: shard K of N, balanced by @weight
+    member = shard_members(_tests, shards)
+    for fn in _tests:
+        if (only and fn.__name__ not in only) or member[fn.__name__] != shard - 1:
             continue
         print(f"[ RUN      ] {fn.__name__}", flush=True)
         t0 = time.monotonic()

@@ -18,7 +18,7 @@ import torch.nn as nn
 import torch.nn.functional as F
 
 import fvtest
-from fvtest import FOVEA, ROOT, test
+from fvtest import FOVEA, ROOT, test, weight
 
 torch.set_num_threads(1)
 SANITIZE = "--sanitize" in sys.argv
@@ -165,6 +165,7 @@ def check_int8(model, frames_dir, tmp, h, w, boards):
 
 
 @test
+@weight(1631)
 def zoo_int8_bit_exact_on_host_and_under_qemu():
     for name in zoo_models():
         with tempfile.TemporaryDirectory() as tmp:
@@ -191,6 +192,7 @@ def assert_close(a, b, what, rel_l2):
 
 
 @test
+@weight(877)
 def zoo_fp32_and_fp16_generated_match_their_references():
     """fp16: binary16 storage, every kernel computes docs/numerics.md's contract
     (widen, fp32 in the reference's order, one rounding), the optimized
@@ -220,6 +222,7 @@ def zoo_fp32_and_fp16_generated_match_their_references():
 
 
 @test
+@weight(342)
 def zoo_host_avx2_board_runs_the_avx2_kernels():
     """boards/host-avx2.mk builds with -march=haswell (AVX2, FMA, F16C, no
     AVX-512): the generator caps every x86 variant at that tier, here on a host
@@ -264,6 +267,7 @@ def arena_bytes(d):
 
 
 @test
+@weight(267)
 def zoo_fp16_generated_bit_exact_under_qemu_and_half_the_arena():
     """fp16 generated code on the Arm boards equals `fovea run --precision fp16`
     bit for bit: the neonfp16 convolution on cortex-a76 and cortex-a53, the REF
@@ -295,6 +299,7 @@ def zoo_fp16_generated_bit_exact_under_qemu_and_half_the_arena():
 
 
 @test
+@weight(269)
 def poisoned_arena_changes_nothing_and_unused_kernels_are_left_out():
     model = os.path.join(ROOT, "models", "rdae8.onnx")
     with tempfile.TemporaryDirectory() as tmp:
@@ -350,6 +355,7 @@ def random_model(seed):
 
 
 @test
+@weight(1487)
 def random_models_int8_bit_exact():
     for seed in range(4 if SANITIZE else 8):
         model, cin = random_model(seed)
@@ -386,6 +392,7 @@ def compile_tiled(model, precision, qparams, tmp, h, w, tag, extra, board="host"
 
 
 @test
+@weight(2046)
 def tile_plans_equal_the_untiled_plan_bit_for_bit():
     """Fused chains run band by band (band buffers, halo rows recomputed) give
     the untiled code's outputs bit for bit: every zoo model in int8, the
@@ -430,6 +437,7 @@ def tile_plans_equal_the_untiled_plan_bit_for_bit():
 
 
 @test
+@weight(135)
 def tiled_generated_code_on_the_avx2_board():
     """The AVX2 tier in generated code on every x86 host (boards/host-avx2.mk caps
     the kernels at AVX2 even on an AVX-512 machine): DeepFocus in fp32 with bands
@@ -514,6 +522,7 @@ def plan_and_compile_share_defaults_and_padding():
 
 
 @test
+@weight(185)
 def mixed_precision_generated_bit_exact_tiled_and_untiled():
     """--precision mixed (int8 and fp16 layers, Converts between them): the
     generated code equals `fovea run --precision mixed` bit for bit, untiled
@@ -551,6 +560,7 @@ class SoftmaxNet(nn.Module):
 
 
 @test
+@weight(211)
 def softmax_generated_equals_the_interpreter():
     """A model with Softmax compiles, and its generated code equals `fovea run`:
     int8 bit for bit, fp16 bit for bit, fp32 bit for bit
