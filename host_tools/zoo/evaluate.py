@@ -95,7 +95,12 @@ def main():
     ap.add_argument("--json", default=None)
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--baselines", action="store_true", help="also fovea baseline atrous/svgf/gather")
+    ap.add_argument("--weights", nargs="*", default=[], metavar="NAME=FILE",
+                    help="score NAME with FILE (an export's .pt or a train.py checkpoint) instead of models/NAME.pt")
     a = ap.parse_args()
+    weights = dict(w.split("=", 1) for w in a.weights if "=" in w)
+    if len(weights) != len(a.weights):
+        sys.exit(f"evaluate: --weights {' '.join(a.weights)}: expected NAME=FILE")
     torch.set_num_threads(a.threads)
     droots = a.denoise if a.denoise is not None else [
         os.path.join(D.ROOT, "tests/data/denoise"), os.path.join(D.ROOT, "data/eval")]
@@ -129,13 +134,14 @@ def main():
                                            s["reference"]) for d, s in zip(seq_dirs, seqs)])
     for name in a.models:
         family = Z.ZOO[name][0]
-        pt = os.path.join(Z.MODELS_DIR, name + ".pt")
+        pt = weights.get(name, os.path.join(Z.MODELS_DIR, name + ".pt"))
         if family == "multifocal":  # scored through the eye: train.evaluate_multifocal, docs/zoo.md
             continue
         if not os.path.exists(pt):
             continue
-        model = Z.load_zoo(name)
-        trained = torch.load(pt, map_location="cpu").get("trained", "no")
+        model = Z.load_zoo(name, pt)
+        blob = torch.load(pt, map_location="cpu")
+        trained = blob.get("trained", f"step {blob.get('step')}" if "opt" in blob else "no")
         if family == "deepfocus":
             if not views:
                 continue

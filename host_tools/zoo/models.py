@@ -542,6 +542,9 @@ def load_zoo(name, path=None):
     if isinstance(blob, dict) and "state_dict" in blob:
         model = build(blob["family"], **blob["kwargs"])
         model.load_state_dict(blob["state_dict"])
+    elif isinstance(blob, dict) and "opt" in blob:  # a train.py checkpoint
+        model = build_zoo(name)
+        model.load_state_dict(blob["model"])
     else:                                   # a bare state_dict
         model = build_zoo(name)
         model.load_state_dict(blob)
