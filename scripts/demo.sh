@@ -45,11 +45,17 @@ echo; echo "== 7. error (mean over the 8 frames of seq_09003)"
 printf '%-34s %10s %9s %8s %10s\n' "" rmse psnr_db ssim temporal
 mean_of() { $FOVEA compare --frames "$1" --reference "$2" ${3:+--ref-layer $3} | awk '/^mean/ {print $(NF-3), $(NF-2), $(NF-1), $NF}'; }
 row() { printf '%-34s %10s %9s %8s %10s\n' "$1" $2; }
+atrous=$(mean_of "$OUT/atrous/*.exr" "$EVAL/*.exr")
+int8=$(mean_of "$OUT/int8/*.exr" "$EVAL/*.exr")
 row "1 spp input vs converged"  "$(mean_of "$EVAL/*.exr" "$EVAL/*.exr")"
-row "a-trous vs converged"      "$(mean_of "$OUT/atrous/*.exr" "$EVAL/*.exr")"
+row "a-trous vs converged"      "$atrous"
 row "$name fp32 vs converged"   "$(mean_of "$OUT/fp32/*.exr" "$EVAL/*.exr")"
-row "$name int8 vs converged"   "$(mean_of "$OUT/int8/*.exr" "$EVAL/*.exr")"
+row "$name int8 vs converged"   "$int8"
 row "$name int8 vs fp32"        "$(mean_of "$OUT/int8/*.exr" "$OUT/fp32/*.exr" color)"
+# the verdict, whichever way it goes: the network's int8 against the classical filter
+echo "$atrous $int8" | awk -v n="$name" '{
+  d = $6 - $2; r = 100 * ($5 - $1) / $1
+  printf "\n%s int8 %s a-trous on seq_09003: %+.2f dB PSNR, %+.1f%% RMSE\n", n, (d > 0 ? "beats" : "loses to"), d, r }'
 
 last=$(ls $EVAL/*.exr | tail -1); base=$(basename "$last")
 /usr/bin/python3 scripts/demo_strip.py $OUT/strip.png "1 spp=$last" "a-trous=$OUT/atrous/$base" \
