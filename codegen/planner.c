@@ -191,12 +191,12 @@ static double now_ms(void) {
 /* Hill climbing over the placement order: swap two items or move one, keep
  * the change unless the arena grows (equal moves let it cross plateaus);
  * after a long stall restart from the best order, shaken.  Stops at the
- * lower bound, after max_evals placements or max_ms. */
+ * lower bound, after max_evals placements or max_work item placements. */
 static int64_t search(placer *pl, int *best_order, int64_t best, int64_t lower, const fv_search_opts *o,
                       int *evals_out) {
   int n = pl->n, evals = 0;
   int max_evals = o && o->max_evals ? o->max_evals : 4000;
-  double max_ms = o && o->max_ms > 0 ? o->max_ms : 300.0;
+  int64_t max_work = o && o->max_work > 0 ? o->max_work : 200000;
   uint64_t rng = o && o->seed ? o->seed : 0x243F6A8885A308D3ull;
   int *cur = malloc(((size_t)n + 1) * sizeof *cur), *cand = malloc(((size_t)n + 1) * sizeof *cand);
   if (!cur || !cand || n < 2 || max_evals < 0 || best <= lower) {
@@ -207,9 +207,7 @@ static int64_t search(placer *pl, int *best_order, int64_t best, int64_t lower, 
   memcpy(cur, best_order, (size_t)n * sizeof *cur);
   int64_t cur_size = best;
   int stall = 0, stall_limit = 20 * n + 50;
-  double t0 = now_ms();
-  while (evals < max_evals && best > lower) {
-    if ((evals & 31) == 31 && now_ms() - t0 > max_ms) break;
+  while (evals < max_evals && (int64_t)evals * n < max_work && best > lower) {
     memcpy(cand, cur, (size_t)n * sizeof *cand);
     int i = rng_below(&rng, n), j = rng_below(&rng, n);
     if (i == j) j = (j + 1) % n;

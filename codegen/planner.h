@@ -52,7 +52,8 @@ typedef struct fv_arena_item {
 typedef struct fv_search_opts {
   uint64_t seed;     /* 0: a fixed default, so plans are reproducible */
   int max_evals;     /* placements the search may try; 0: 4000; < 0: no search */
-  double max_ms;     /* wall-clock cap on the search; 0: 300 ms */
+  int64_t max_work;  /* cap on evals x items, so big graphs stop early without a clock
+                        (a clock made plans depend on the machine's load); 0: 200000 */
 } fv_search_opts;
 
 typedef struct fv_arena_result {

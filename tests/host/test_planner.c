@@ -165,19 +165,18 @@ static void test_search_bounded(void **state) {
   fv_arena_item *it = calloc((size_t)n, sizeof *it);
   assert_non_null(it);
   random_items(it, n, 120);
-  fv_arena_result r;
+  fv_arena_result r, again;
   fv_error err = {0};
-  fv_search_opts so = {.seed = 11, .max_evals = 1000000, .max_ms = 100};
-  struct timespec t0, t1;
-  clock_gettime(CLOCK_MONOTONIC, &t0);
+  fv_search_opts so = {.seed = 11, .max_evals = 1000000, .max_work = 100 * 400};
   assert_int_equal(fv_arena_plan(it, n, 64, 0, &so, &r, &err), FV_OK);
-  clock_gettime(CLOCK_MONOTONIC, &t1);
-  double ms = (double)(t1.tv_sec - t0.tv_sec) * 1e3 + (double)(t1.tv_nsec - t0.tv_nsec) * 1e-6;
-  print_message("400 items: %d placements in %.0f ms\n", r.evals, ms);
-  assert_true(ms < 1500);  /* 100 ms of search plus the greedy orders, sanitizers included */
+  print_message("400 items: %d placements\n", r.evals);
+  assert_true(r.evals <= 100 + 1);  /* the work cap, whatever the clock says; a restart may add one */
   problems = 0;
   check_items(it, n, 64, r.size[r.best]);
   assert_int_equal(problems, 0);
+  /* no clock: the same inputs give the same plan */
+  assert_int_equal(fv_arena_plan(it, n, 64, 0, &so, &again, &err), FV_OK);
+  assert_int_equal(again.size[again.best], r.size[r.best]);
   free(it);
 }
 
