@@ -140,6 +140,68 @@ static void gather_s8(const fv_window *win, int channels, const int8_t *frame, i
     }
 }
 
+/* What the eager refresh (fv_fovea_refresh_state_s8) would have left in the
+ * full-frame state: blocks older than `refresh` frames hold ring 1's last
+ * state (table[(uint8_t)v], nearest upsampled by 1 << k), the others their own. */
+typedef struct lazy_refresh {
+  const int *age;
+  int bw, bh, side, refresh, rh, rw, k;
+  const int8_t *ring, *table;  /* ring: ring 1's state planes, channels x rh x rw */
+} lazy_refresh;
+
+/* Whether block bx of a row of block ages (NULL: below the blocks) is refreshed. */
+static int stale(const lazy_refresh *z, const int *ages, int bx) { return ages && bx < z->bw && ages[bx] > z->refresh; }
+
+/* Columns [x0, x1) of state row y of channel c (all inside the plane) into dst, as refreshed. */
+static void refreshed_run(const lazy_refresh *z, const int8_t *row, int c, int y, int x0, int x1, int8_t *dst) {
+  const int by = y / z->side;
+  const int *ages = by < z->bh ? z->age + (size_t)by * z->bw : NULL;
+  const int8_t *ring = z->ring + ((size_t)c * z->rh + clampi(y >> z->k, 0, z->rh - 1)) * z->rw;
+  for (int x = x0, e; x < x1; x = e) {  /* runs of blocks alike, stale or not */
+    const int bx = x / z->side, old = stale(z, ages, bx);
+    int b = bx + 1;
+    while (b * z->side < x1 && stale(z, ages, b) == old) b++;
+    e = b * z->side < x1 ? b * z->side : x1;
+    if (!old) memcpy(dst + (x - x0), row + x, (size_t)(e - x));
+    else
+      for (int u = x; u < e; u++) dst[u - x0] = z->table[(uint8_t)ring[clampi(u >> z->k, 0, z->rw - 1)]];
+  }
+}
+
+/* Whether columns [x0, x1) of block row by hold no stale block. */
+static int all_fresh(const lazy_refresh *z, int by, int x0, int x1) {
+  const int *ages = by < z->bh ? z->age + (size_t)by * z->bw : NULL;
+  for (int bx = x0 / z->side; bx * z->side < x1; bx++)
+    if (stale(z, ages, bx)) return 0;
+  return 1;
+}
+
+/* gather_s8 from the state as refreshed (z), refreshing only what the window
+ * reads; rows whose blocks are all fresh are gather_s8's. */
+static void gather_s8_refreshed(const fv_window *win, int channels, const int8_t *frame, const lazy_refresh *z,
+                                int8_t *window) {
+  const int in0 = clampi(-win->x0, 0, win->w), in1 = clampi(win->frame_w - win->x0, in0, win->w);
+  int by = -1, fresh = 0;
+  for (int y = 0; y < win->h; y++) {
+    const int sy = clampi(win->y0 + y, 0, win->frame_h - 1);
+    if (sy / z->side != by)  /* the columns read: the window's in the frame, and the edges it repeats */
+      by = sy / z->side, fresh = all_fresh(z, by, win->x0 + in0, win->x0 + in1) && (in0 == 0 || all_fresh(z, by, 0, 1)) &&
+                                 (in1 == win->w || all_fresh(z, by, win->frame_w - 1, win->frame_w));
+    for (int c = 0; c < channels; c++) {
+      const int8_t *row = frame + ((size_t)c * win->frame_h + sy) * win->frame_w;
+      int8_t *dst = window + ((size_t)c * win->h + y) * win->w, edge;
+      if (fresh) {
+        memcpy(dst + in0, row + win->x0 + in0, (size_t)(in1 - in0));
+        memset(dst, row[0], (size_t)in0), memset(dst + in1, row[win->frame_w - 1], (size_t)(win->w - in1));
+        continue;
+      }
+      refreshed_run(z, row, c, sy, win->x0 + in0, win->x0 + in1, dst + in0);
+      if (in0 > 0) refreshed_run(z, row, c, sy, 0, 1, &edge), memset(dst, edge, (size_t)in0);
+      if (in1 < win->w) refreshed_run(z, row, c, sy, win->frame_w - 1, win->frame_w, &edge), memset(dst + in1, edge, (size_t)(win->w - in1));
+    }
+  }
+}
+
 /* fv_window_scatter on int8 planes, each value through tab (NULL: as it is). */
 static void scatter_s8(const fv_window *win, int channels, const int8_t *window, const int8_t *tab, int8_t *frame, int x0,
                        int y0, int x1, int y1) {
@@ -170,6 +232,7 @@ typedef struct foveated {
   float *buf, *low;           /* one state plane set; one ring input at 1/S */
   float *scratch;             /* the composite's (fv_fovea_composite_scratch) */
   int *age;
+  int ring_ran;               /* ring 1 has run: its state block holds what the refresh reads */
   fv_window win;
   double gather_ms, state_ms, composite_ms;  /* summed over frames: the work around the paths */
 } foveated;
@@ -245,6 +308,23 @@ static int foveated_init(foveated *f, const fv_fovea_plan *plan) {
   return 0;
 }
 
+/* Whether the refresh is done lazily, at the gather (gather_s8_refreshed),
+ * instead of over every stale block of the frame: with the int8 full-frame
+ * state.  Ring 1's state block still holds the last frame's state then. */
+static int refresh_lazily(const foveated *f) {
+  return f->s8 && f->plan->rings.num_rings && f->plan->state_refresh >= 0;
+}
+
+static lazy_refresh lazy_of(const foveated *f, int j) {
+  const fv_fovea_plan *plan = f->plan;
+  const fv_fovea_state *rs = &plan->ring[0].states[j];
+  int k = 0;
+  while ((1 << k) < plan->ring[0].scale) k++;
+  return (lazy_refresh){f->age, plan->pad_w / plan->align, plan->pad_h / plan->align, plan->align / plan->state_scale[j],
+                        plan->state_refresh, rs->h, rs->w, k, (const int8_t *)(f->ring[0].state + rs->offset),
+                        f->s8[j].from_ring};
+}
+
 /* State j's window: the foveal window at the state's scale of the padded frame. */
 static fv_window state_window(const foveated *f, int j) {
   const int s = f->plan->state_scale[j];
@@ -273,6 +353,10 @@ static void write_back_state(foveated *f) {
   const int a = plan->align, bw = plan->pad_w / a, bh = plan->pad_h / a;
   fv_fovea_age_blocks(f->age, bw, bh, a, r[0], r[1], r[2], r[3]);
   if (plan->state_refresh < 0) return;
+  if (refresh_lazily(f)) {
+    f->ring_ran = 1;
+    return;
+  }
   for (int j = 0; j < plan->num_states; j++) {
     const fv_fovea_state *rs = &plan->ring[0].states[j];
     if (f->s8) {
@@ -306,7 +390,10 @@ static int foveated_frame(foveated *f, int gx, int gy) {
     const fv_window sw = state_window(f, j);
     if (f->s8) {
       int8_t *block = (int8_t *)(f->window.state + plan->window.states[j].offset);
-      gather_s8(&sw, plan->window.states[j].channels, f->s8[j].full, block);
+      if (f->ring_ran) {
+        const lazy_refresh z = lazy_of(f, j);
+        gather_s8_refreshed(&sw, plan->window.states[j].channels, f->s8[j].full, &z, block);
+      } else gather_s8(&sw, plan->window.states[j].channels, f->s8[j].full, block);
       continue;
     }
     fv_window_gather(&sw, plan->window.states[j].channels, f->state[j], f->buf);
