@@ -385,7 +385,18 @@ static int foveated_frame(foveated *f, int gx, int gy) {
   }
   f->win = (fv_window){x0, y0, plan->window.w, plan->window.h, plan->frame_w, plan->frame_h};
   double t0 = cpu_ms();
-  for (int i = 0; i < m->num_inputs; i++) fv_window_gather(&f->win, channels(&m->inputs[i]), f->frame_in[i], f->window.in[i]);
+  for (int i = 0; i < m->num_inputs; i++) {
+    if (!f->rings.num_rings) {
+      fv_window_gather(&f->win, channels(&m->inputs[i]), f->frame_in[i], f->window.in[i]);
+      continue;
+    }
+    /* ring 1's box means and the window's gather in one pass over the frame */
+    const path_run *r = &f->ring[0];
+    const fv_window lw = {0, 0, r->p->w, r->p->h, r->p->low_w, r->p->low_h};  /* padded by edge repeat */
+    fv_fovea_box_down_gather(channels(&m->inputs[i]), f->frame_in[i], plan->frame_w, plan->frame_h, r->p->scale, f->low,
+                             &f->win, f->window.in[i]);
+    fv_window_gather(&lw, channels(&m->inputs[i]), f->low, r->in[i]);
+  }
   for (int j = 0; j < plan->num_states; j++) {
     const fv_window sw = state_window(f, j);
     if (f->s8) {
@@ -404,7 +415,7 @@ static int foveated_frame(foveated *f, int gx, int gy) {
   for (int k = 0; k < f->rings.num_rings; k++) {
     path_run *r = &f->ring[k];
     t0 = cpu_ms();
-    for (int i = 0; i < m->num_inputs; i++) {
+    for (int i = 0; i < m->num_inputs && k > 0; i++) {  /* ring 1's: with the window's gather */
       const fv_window lw = {0, 0, r->p->w, r->p->h, r->p->low_w, r->p->low_h};  /* padded by edge repeat */
       fv_fovea_box_down(channels(&m->inputs[i]), f->frame_in[i], plan->frame_w, plan->frame_h, r->p->scale, f->low);
       fv_window_gather(&lw, channels(&m->inputs[i]), f->low, r->in[i]);

@@ -44,9 +44,27 @@ static void box_row(float *restrict d, const float *restrict row, int full, int 
   else box_row_add(d, row, full, s);
 }
 
+/* The rows of window (channel plane wp) whose source row is frame row v
+ * (fv_window_gather: rows and columns clamped to the frame), from that row. */
+static void window_rows_of(const fv_window *win, const float *row, int v, float *wp) {
+  const int y_lo = imax(v == 0 ? 0 : v - win->y0, 0), y_hi = imin(v == win->frame_h - 1 ? win->h - 1 : v - win->y0, win->h - 1);
+  const int in0 = imin(imax(-win->x0, 0), win->w), in1 = imin(imax(win->frame_w - win->x0, in0), win->w);
+  for (int y = y_lo; y <= y_hi; y++) {
+    float *dst = wp + (size_t)y * win->w;
+    for (int x = 0; x < in0; x++) dst[x] = row[0];
+    memcpy(dst + in0, row + win->x0 + in0, (size_t)(in1 - in0) * sizeof *dst);
+    for (int x = in1; x < win->w; x++) dst[x] = row[win->frame_w - 1];
+  }
+}
+
+void fv_fovea_box_down(int channels, const float *src, int frame_w, int frame_h, int s, float *dst) {
+  fv_fovea_box_down_gather(channels, src, frame_w, frame_h, s, dst, NULL, NULL);
+}
+
 /* Each box sums its rows top to bottom, each row left to right, so a row of
  * boxes is summed in dst itself, one source row at a time, in that order. */
-void fv_fovea_box_down(int channels, const float *src, int frame_w, int frame_h, int s, float *dst) {
+void fv_fovea_box_down_gather(int channels, const float *src, int frame_w, int frame_h, int s, float *dst,
+                              const fv_window *win, float *window) {
   const int low_w = (frame_w + s - 1) / s, low_h = (frame_h + s - 1) / s, full = frame_w / s;  /* full: boxes s wide */
   for (int c = 0; c < channels; c++)
     for (int y = 0; y < low_h; y++) {
@@ -58,6 +76,7 @@ void fv_fovea_box_down(int channels, const float *src, int frame_w, int frame_h,
         box_row(d, row, full, s);
         for (int x = full; x < low_w; x++)
           for (int u = x * s; u < frame_w; u++) d[x] += row[u];
+        if (win) window_rows_of(win, row, v, window + (size_t)c * win->w * win->h);  /* while the row is in cache */
       }
       for (int x = 0; x < low_w; x++) d[x] /= (float)((y1 - y * s) * (imin(x * s + s, frame_w) - x * s));
     }

@@ -40,6 +40,11 @@ typedef struct fv_fovea_layer {
  * edge boxes over the pixels they hold; low_w = ceil(frame_w / s). */
 void fv_fovea_box_down(int channels, const float *src, int frame_w, int frame_h, int s, float *dst);
 
+/* The same, and fv_window_gather(win, channels, src, window) in the same pass
+ * (win NULL: none; its frame is src's): the frame is read once for both. */
+void fv_fovea_box_down_gather(int channels, const float *src, int frame_w, int frame_h, int s, float *dst,
+                              const fv_window *win, float *window);
+
 /* out (channels planes of the frame) = the window's pixels (fov, win->w x
  * win->h per channel) inside the disc around (gx, gy), layers[k] in ring k,
  * the ramps between them. */
