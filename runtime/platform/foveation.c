@@ -192,13 +192,24 @@ static const float *outer_row(outer_rows *o, int iy, int keep) {
   return o->h[k];
 }
 
+/* 8 floats as one GCC vector (AVX, or two NEON registers): -O2 does not
+ * vectorise the loops of the separable composite on its own. */
+typedef float f8 __attribute__((vector_size(32)));
+
 /* Pixels [x0, x1) of frame row y: the last ring's upsample alone. */
 static void outer_span(const float *top, const float *bot, float fy, int fw, size_t plane, int channels, int y, int x0,
                        int x1, float *out) {
   for (int c = 0; c < channels; c++) {
     const float *restrict t = top + (size_t)c * fw, *restrict b = bot + (size_t)c * fw;
     float *restrict o = out + c * plane + (size_t)y * fw;
-    for (int x = x0; x < x1; x++) o[x] = t[x] * (1 - fy) + b[x] * fy;
+    int x = x0;
+    for (; x + 8 <= x1; x += 8) {  /* 8 lanes at once: the same operations on each lane as below */
+      f8 tv, bv;
+      memcpy(&tv, t + x, sizeof tv), memcpy(&bv, b + x, sizeof bv);
+      const f8 ov = tv * (1 - fy) + bv * fy;
+      memcpy(o + x, &ov, sizeof ov);
+    }
+    for (; x < x1; x++) o[x] = t[x] * (1 - fy) + b[x] * fy;
   }
 }
 
