@@ -233,7 +233,9 @@ typedef struct foveated {
   float *scratch;             /* the composite's (fv_fovea_composite_scratch) */
   int *age;
   int ring_ran;               /* ring 1 has run: its state block holds what the refresh reads */
-  fv_window win;
+  int pending;                /* the window's state block holds the last frame's state, not yet written back */
+  int pending_rect[4];        /* ... from pending_win, to this rect of the padded frame */
+  fv_window win, pending_win;
   double gather_ms, state_ms, composite_ms;  /* summed over frames: the work around the paths */
 } foveated;
 
@@ -326,9 +328,51 @@ static lazy_refresh lazy_of(const foveated *f, int j) {
 }
 
 /* State j's window: the foveal window at the state's scale of the padded frame. */
-static fv_window state_window(const foveated *f, int j) {
+static fv_window state_window_of(const foveated *f, const fv_window *win, int j) {
   const int s = f->plan->state_scale[j];
-  return (fv_window){f->win.x0 / s, f->win.y0 / s, f->win.w / s, f->win.h / s, f->plan->pad_w / s, f->plan->pad_h / s};
+  return (fv_window){win->x0 / s, win->y0 / s, win->w / s, win->h / s, f->plan->pad_w / s, f->plan->pad_h / s};
+}
+
+static fv_window state_window(const foveated *f, int j) { return state_window_of(f, &f->win, j); }
+
+/* The int8 window state (as written by a window at win) into the full-frame state, over rect r. */
+static void scatter_state_s8(foveated *f, const fv_window *win, const int r[4]) {
+  const fv_fovea_plan *plan = f->plan;
+  for (int j = 0; j < plan->num_states; j++) {
+    const int s = plan->state_scale[j];
+    const fv_window sw = state_window_of(f, win, j);
+    const state_s8 *t = &f->s8[j];
+    scatter_s8(&sw, plan->window.states[j].channels, (const int8_t *)(f->window.state + plan->window.states[j].offset),
+               t->back_identity ? NULL : t->back, t->full, r[0] / s, r[1] / s, r[2] / s, r[3] / s);
+  }
+}
+
+/* Whether the write-back of the int8 state can wait for the next frame: the
+ * window's values are written back as they are (every back table the
+ * identity), and only the gather reads the full-frame state (the refresh is
+ * lazy or none), so it can be done just before a gather that needs it. */
+static int write_back_deferred(const foveated *f) {
+  if (!f->s8 || (f->plan->state_refresh >= 0 && !refresh_lazily(f))) return 0;
+  for (int j = 0; j < f->plan->num_states; j++)
+    if (!f->s8[j].back_identity) return 0;
+  return 1;
+}
+
+/* Before the gather of the int8 state: whether the window's state block
+ * already holds what the gather would read (the window has not moved, and
+ * the last frame wrote all of it back, so every block of it is fresh), else
+ * the write-back left pending done now. */
+static int state_in_place(foveated *f) {
+  if (!f->pending) return 0;
+  const fv_window *p = &f->pending_win;
+  const int *r = f->pending_rect;
+  f->pending = 0;
+  const int a = f->plan->align, blocks = p->x0 % a == 0 && p->y0 % a == 0 && p->w % a == 0 && p->h % a == 0;
+  if (p->x0 == f->win.x0 && p->y0 == f->win.y0 && blocks && r[0] <= p->x0 && r[1] <= p->y0 && r[2] >= p->x0 + p->w &&
+      r[3] >= p->y0 + p->h)
+    return 1;  /* whole blocks, all written: none stale */
+  scatter_state_s8(f, p, r);
+  return 0;
 }
 
 /* The window's state out into the full-frame state, then the refresh of what
@@ -338,15 +382,13 @@ static void write_back_state(foveated *f) {
   if (!plan->num_states) return;
   int r[4];
   fv_fovea_written_rect(&f->win, plan->pad_w, plan->pad_h, plan->state_margin, r);
-  for (int j = 0; j < plan->num_states; j++) {
+  if (f->s8 && write_back_deferred(f)) {
+    f->pending = 1, f->pending_win = f->win;
+    memcpy(f->pending_rect, r, sizeof f->pending_rect);
+  } else if (f->s8) scatter_state_s8(f, &f->win, r);
+  for (int j = 0; j < plan->num_states && !f->s8; j++) {
     const int s = plan->state_scale[j];
     const fv_window sw = state_window(f, j);
-    if (f->s8) {
-      const state_s8 *t = &f->s8[j];
-      scatter_s8(&sw, plan->window.states[j].channels, (const int8_t *)(f->window.state + plan->window.states[j].offset),
-                 t->back_identity ? NULL : t->back, t->full, r[0] / s, r[1] / s, r[2] / s, r[3] / s);
-      continue;
-    }
     state_read(&f->window, j, f->buf);
     fv_window_scatter(&sw, plan->window.states[j].channels, f->buf, f->state[j], r[0] / s, r[1] / s, r[2] / s, r[3] / s);
   }
@@ -397,7 +439,8 @@ static int foveated_frame(foveated *f, int gx, int gy) {
                              &f->win, f->window.in[i]);
     fv_window_gather(&lw, channels(&m->inputs[i]), f->low, r->in[i]);
   }
-  for (int j = 0; j < plan->num_states; j++) {
+  const int in_place = f->s8 && state_in_place(f);
+  for (int j = 0; j < plan->num_states && !in_place; j++) {
     const fv_window sw = state_window(f, j);
     if (f->s8) {
       int8_t *block = (int8_t *)(f->window.state + plan->window.states[j].offset);
