@@ -184,9 +184,11 @@ static void gather_s8_refreshed(const fv_window *win, int channels, const int8_t
   int by = -1, fresh = 0;
   for (int y = 0; y < win->h; y++) {
     const int sy = clampi(win->y0 + y, 0, win->frame_h - 1);
-    if (sy / z->side != by)  /* the columns read: the window's in the frame, and the edges it repeats */
-      by = sy / z->side, fresh = all_fresh(z, by, win->x0 + in0, win->x0 + in1) && (in0 == 0 || all_fresh(z, by, 0, 1)) &&
-                                 (in1 == win->w || all_fresh(z, by, win->frame_w - 1, win->frame_w));
+    if (sy / z->side != by) {  /* the columns read: the window's in the frame, and the edges it repeats */
+      by = sy / z->side;
+      fresh = all_fresh(z, by, win->x0 + in0, win->x0 + in1) && (in0 == 0 || all_fresh(z, by, 0, 1)) &&
+              (in1 == win->w || all_fresh(z, by, win->frame_w - 1, win->frame_w));
+    }
     for (int c = 0; c < channels; c++) {
       const int8_t *row = frame + ((size_t)c * win->frame_h + sy) * win->frame_w;
       int8_t *dst = window + ((size_t)c * win->h + y) * win->w, edge;
@@ -197,7 +199,10 @@ static void gather_s8_refreshed(const fv_window *win, int channels, const int8_t
       }
       refreshed_run(z, row, c, sy, win->x0 + in0, win->x0 + in1, dst + in0);
       if (in0 > 0) refreshed_run(z, row, c, sy, 0, 1, &edge), memset(dst, edge, (size_t)in0);
-      if (in1 < win->w) refreshed_run(z, row, c, sy, win->frame_w - 1, win->frame_w, &edge), memset(dst + in1, edge, (size_t)(win->w - in1));
+      if (in1 < win->w) {
+        refreshed_run(z, row, c, sy, win->frame_w - 1, win->frame_w, &edge);
+        memset(dst + in1, edge, (size_t)(win->w - in1));
+      }
     }
   }
 }

@@ -47,7 +47,8 @@ static void box_row(float *restrict d, const float *restrict row, int full, int 
 /* The rows of window (channel plane wp) whose source row is frame row v
  * (fv_window_gather: rows and columns clamped to the frame), from that row. */
 static void window_rows_of(const fv_window *win, const float *row, int v, float *wp) {
-  const int y_lo = imax(v == 0 ? 0 : v - win->y0, 0), y_hi = imin(v == win->frame_h - 1 ? win->h - 1 : v - win->y0, win->h - 1);
+  const int y_lo = imax(v == 0 ? 0 : v - win->y0, 0);
+  const int y_hi = imin(v == win->frame_h - 1 ? win->h - 1 : v - win->y0, win->h - 1);
   const int in0 = imin(imax(-win->x0, 0), win->w), in1 = imin(imax(win->frame_w - win->x0, in0), win->w);
   for (int y = y_lo; y <= y_hi; y++) {
     float *dst = wp + (size_t)y * win->w;
