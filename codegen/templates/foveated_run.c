@@ -140,6 +140,73 @@ static void gather_s8(const fv_window *win, int channels, const int8_t *frame, i
     }
 }
 
+/* What the eager refresh (fv_fovea_refresh_state_s8) would have left in the
+ * full-frame state: blocks older than `refresh` frames hold ring 1's last
+ * state (table[(uint8_t)v], nearest upsampled by 1 << k), the others their own. */
+typedef struct lazy_refresh {
+  const int *age;
+  int bw, bh, side, refresh, rh, rw, k;
+  const int8_t *ring, *table;  /* ring: ring 1's state planes, channels x rh x rw */
+} lazy_refresh;
+
+/* Whether block bx of a row of block ages (NULL: below the blocks) is refreshed. */
+static int stale(const lazy_refresh *z, const int *ages, int bx) { return ages && bx < z->bw && ages[bx] > z->refresh; }
+
+/* Columns [x0, x1) of state row y of channel c (all inside the plane) into dst, as refreshed. */
+static void refreshed_run(const lazy_refresh *z, const int8_t *row, int c, int y, int x0, int x1, int8_t *dst) {
+  const int by = y / z->side;
+  const int *ages = by < z->bh ? z->age + (size_t)by * z->bw : NULL;
+  const int8_t *ring = z->ring + ((size_t)c * z->rh + clampi(y >> z->k, 0, z->rh - 1)) * z->rw;
+  for (int x = x0, e; x < x1; x = e) {  /* runs of blocks alike, stale or not */
+    const int bx = x / z->side, old = stale(z, ages, bx);
+    int b = bx + 1;
+    while (b * z->side < x1 && stale(z, ages, b) == old) b++;
+    e = b * z->side < x1 ? b * z->side : x1;
+    if (!old) memcpy(dst + (x - x0), row + x, (size_t)(e - x));
+    else
+      for (int u = x; u < e; u++) dst[u - x0] = z->table[(uint8_t)ring[clampi(u >> z->k, 0, z->rw - 1)]];
+  }
+}
+
+/* Whether columns [x0, x1) of block row by hold no stale block. */
+static int all_fresh(const lazy_refresh *z, int by, int x0, int x1) {
+  const int *ages = by < z->bh ? z->age + (size_t)by * z->bw : NULL;
+  for (int bx = x0 / z->side; bx * z->side < x1; bx++)
+    if (stale(z, ages, bx)) return 0;
+  return 1;
+}
+
+/* gather_s8 from the state as refreshed (z), refreshing only what the window
+ * reads; rows whose blocks are all fresh are gather_s8's. */
+static void gather_s8_refreshed(const fv_window *win, int channels, const int8_t *frame, const lazy_refresh *z,
+                                int8_t *window) {
+  const int in0 = clampi(-win->x0, 0, win->w), in1 = clampi(win->frame_w - win->x0, in0, win->w);
+  int by = -1, fresh = 0;
+  for (int y = 0; y < win->h; y++) {
+    const int sy = clampi(win->y0 + y, 0, win->frame_h - 1);
+    if (sy / z->side != by) {  /* the columns read: the window's in the frame, and the edges it repeats */
+      by = sy / z->side;
+      fresh = all_fresh(z, by, win->x0 + in0, win->x0 + in1) && (in0 == 0 || all_fresh(z, by, 0, 1)) &&
+              (in1 == win->w || all_fresh(z, by, win->frame_w - 1, win->frame_w));
+    }
+    for (int c = 0; c < channels; c++) {
+      const int8_t *row = frame + ((size_t)c * win->frame_h + sy) * win->frame_w;
+      int8_t *dst = window + ((size_t)c * win->h + y) * win->w, edge;
+      if (fresh) {
+        memcpy(dst + in0, row + win->x0 + in0, (size_t)(in1 - in0));
+        memset(dst, row[0], (size_t)in0), memset(dst + in1, row[win->frame_w - 1], (size_t)(win->w - in1));
+        continue;
+      }
+      refreshed_run(z, row, c, sy, win->x0 + in0, win->x0 + in1, dst + in0);
+      if (in0 > 0) refreshed_run(z, row, c, sy, 0, 1, &edge), memset(dst, edge, (size_t)in0);
+      if (in1 < win->w) {
+        refreshed_run(z, row, c, sy, win->frame_w - 1, win->frame_w, &edge);
+        memset(dst + in1, edge, (size_t)(win->w - in1));
+      }
+    }
+  }
+}
+
 /* fv_window_scatter on int8 planes, each value through tab (NULL: as it is). */
 static void scatter_s8(const fv_window *win, int channels, const int8_t *window, const int8_t *tab, int8_t *frame, int x0,
                        int y0, int x1, int y1) {
@@ -170,7 +237,10 @@ typedef struct foveated {
   float *buf, *low;           /* one state plane set; one ring input at 1/S */
   float *scratch;             /* the composite's (fv_fovea_composite_scratch) */
   int *age;
-  fv_window win;
+  int ring_ran;               /* ring 1 has run: its state block holds what the refresh reads */
+  int pending;                /* the window's state block holds the last frame's state, not yet written back */
+  int pending_rect[4];        /* ... from pending_win, to this rect of the padded frame */
+  fv_window win, pending_win;
   double gather_ms, state_ms, composite_ms;  /* summed over frames: the work around the paths */
 } foveated;
 
@@ -245,10 +315,69 @@ static int foveated_init(foveated *f, const fv_fovea_plan *plan) {
   return 0;
 }
 
+/* Whether the refresh is done lazily, at the gather (gather_s8_refreshed),
+ * instead of over every stale block of the frame: with the int8 full-frame
+ * state.  Ring 1's state block still holds the last frame's state then. */
+static int refresh_lazily(const foveated *f) {
+  return f->s8 && f->plan->rings.num_rings && f->plan->state_refresh >= 0;
+}
+
+static lazy_refresh lazy_of(const foveated *f, int j) {
+  const fv_fovea_plan *plan = f->plan;
+  const fv_fovea_state *rs = &plan->ring[0].states[j];
+  int k = 0;
+  while ((1 << k) < plan->ring[0].scale) k++;
+  return (lazy_refresh){f->age, plan->pad_w / plan->align, plan->pad_h / plan->align, plan->align / plan->state_scale[j],
+                        plan->state_refresh, rs->h, rs->w, k, (const int8_t *)(f->ring[0].state + rs->offset),
+                        f->s8[j].from_ring};
+}
+
 /* State j's window: the foveal window at the state's scale of the padded frame. */
-static fv_window state_window(const foveated *f, int j) {
+static fv_window state_window_of(const foveated *f, const fv_window *win, int j) {
   const int s = f->plan->state_scale[j];
-  return (fv_window){f->win.x0 / s, f->win.y0 / s, f->win.w / s, f->win.h / s, f->plan->pad_w / s, f->plan->pad_h / s};
+  return (fv_window){win->x0 / s, win->y0 / s, win->w / s, win->h / s, f->plan->pad_w / s, f->plan->pad_h / s};
+}
+
+static fv_window state_window(const foveated *f, int j) { return state_window_of(f, &f->win, j); }
+
+/* The int8 window state (as written by a window at win) into the full-frame state, over rect r. */
+static void scatter_state_s8(foveated *f, const fv_window *win, const int r[4]) {
+  const fv_fovea_plan *plan = f->plan;
+  for (int j = 0; j < plan->num_states; j++) {
+    const int s = plan->state_scale[j];
+    const fv_window sw = state_window_of(f, win, j);
+    const state_s8 *t = &f->s8[j];
+    scatter_s8(&sw, plan->window.states[j].channels, (const int8_t *)(f->window.state + plan->window.states[j].offset),
+               t->back_identity ? NULL : t->back, t->full, r[0] / s, r[1] / s, r[2] / s, r[3] / s);
+  }
+}
+
+/* Whether the write-back of the int8 state can wait for the next frame: the
+ * window's values are written back as they are (every back table the
+ * identity), and only the gather reads the full-frame state (the refresh is
+ * lazy or none), so it can be done just before a gather that needs it. */
+static int write_back_deferred(const foveated *f) {
+  if (!f->s8 || (f->plan->state_refresh >= 0 && !refresh_lazily(f))) return 0;
+  for (int j = 0; j < f->plan->num_states; j++)
+    if (!f->s8[j].back_identity) return 0;
+  return 1;
+}
+
+/* Before the gather of the int8 state: whether the window's state block
+ * already holds what the gather would read (the window has not moved, and
+ * the last frame wrote all of it back, so every block of it is fresh), else
+ * the write-back left pending done now. */
+static int state_in_place(foveated *f) {
+  if (!f->pending) return 0;
+  const fv_window *p = &f->pending_win;
+  const int *r = f->pending_rect;
+  f->pending = 0;
+  const int a = f->plan->align, blocks = p->x0 % a == 0 && p->y0 % a == 0 && p->w % a == 0 && p->h % a == 0;
+  if (p->x0 == f->win.x0 && p->y0 == f->win.y0 && blocks && r[0] <= p->x0 && r[1] <= p->y0 && r[2] >= p->x0 + p->w &&
+      r[3] >= p->y0 + p->h)
+    return 1;  /* whole blocks, all written: none stale */
+  scatter_state_s8(f, p, r);
+  return 0;
 }
 
 /* The window's state out into the full-frame state, then the refresh of what
@@ -258,21 +387,23 @@ static void write_back_state(foveated *f) {
   if (!plan->num_states) return;
   int r[4];
   fv_fovea_written_rect(&f->win, plan->pad_w, plan->pad_h, plan->state_margin, r);
-  for (int j = 0; j < plan->num_states; j++) {
+  if (f->s8 && write_back_deferred(f)) {
+    f->pending = 1, f->pending_win = f->win;
+    memcpy(f->pending_rect, r, sizeof f->pending_rect);
+  } else if (f->s8) scatter_state_s8(f, &f->win, r);
+  for (int j = 0; j < plan->num_states && !f->s8; j++) {
     const int s = plan->state_scale[j];
     const fv_window sw = state_window(f, j);
-    if (f->s8) {
-      const state_s8 *t = &f->s8[j];
-      scatter_s8(&sw, plan->window.states[j].channels, (const int8_t *)(f->window.state + plan->window.states[j].offset),
-                 t->back_identity ? NULL : t->back, t->full, r[0] / s, r[1] / s, r[2] / s, r[3] / s);
-      continue;
-    }
     state_read(&f->window, j, f->buf);
     fv_window_scatter(&sw, plan->window.states[j].channels, f->buf, f->state[j], r[0] / s, r[1] / s, r[2] / s, r[3] / s);
   }
   const int a = plan->align, bw = plan->pad_w / a, bh = plan->pad_h / a;
   fv_fovea_age_blocks(f->age, bw, bh, a, r[0], r[1], r[2], r[3]);
   if (plan->state_refresh < 0) return;
+  if (refresh_lazily(f)) {
+    f->ring_ran = 1;
+    return;
+  }
   for (int j = 0; j < plan->num_states; j++) {
     const fv_fovea_state *rs = &plan->ring[0].states[j];
     if (f->s8) {
@@ -301,12 +432,27 @@ static int foveated_frame(foveated *f, int gx, int gy) {
   }
   f->win = (fv_window){x0, y0, plan->window.w, plan->window.h, plan->frame_w, plan->frame_h};
   double t0 = cpu_ms();
-  for (int i = 0; i < m->num_inputs; i++) fv_window_gather(&f->win, channels(&m->inputs[i]), f->frame_in[i], f->window.in[i]);
-  for (int j = 0; j < plan->num_states; j++) {
+  for (int i = 0; i < m->num_inputs; i++) {
+    if (!f->rings.num_rings) {
+      fv_window_gather(&f->win, channels(&m->inputs[i]), f->frame_in[i], f->window.in[i]);
+      continue;
+    }
+    /* ring 1's box means and the window's gather in one pass over the frame */
+    const path_run *r = &f->ring[0];
+    const fv_window lw = {0, 0, r->p->w, r->p->h, r->p->low_w, r->p->low_h};  /* padded by edge repeat */
+    fv_fovea_box_down_gather(channels(&m->inputs[i]), f->frame_in[i], plan->frame_w, plan->frame_h, r->p->scale, f->low,
+                             &f->win, f->window.in[i]);
+    fv_window_gather(&lw, channels(&m->inputs[i]), f->low, r->in[i]);
+  }
+  const int in_place = f->s8 && state_in_place(f);
+  for (int j = 0; j < plan->num_states && !in_place; j++) {
     const fv_window sw = state_window(f, j);
     if (f->s8) {
       int8_t *block = (int8_t *)(f->window.state + plan->window.states[j].offset);
-      gather_s8(&sw, plan->window.states[j].channels, f->s8[j].full, block);
+      if (f->ring_ran) {
+        const lazy_refresh z = lazy_of(f, j);
+        gather_s8_refreshed(&sw, plan->window.states[j].channels, f->s8[j].full, &z, block);
+      } else gather_s8(&sw, plan->window.states[j].channels, f->s8[j].full, block);
       continue;
     }
     fv_window_gather(&sw, plan->window.states[j].channels, f->state[j], f->buf);
@@ -317,7 +463,7 @@ static int foveated_frame(foveated *f, int gx, int gy) {
   for (int k = 0; k < f->rings.num_rings; k++) {
     path_run *r = &f->ring[k];
     t0 = cpu_ms();
-    for (int i = 0; i < m->num_inputs; i++) {
+    for (int i = 0; i < m->num_inputs && k > 0; i++) {  /* ring 1's: with the window's gather */
       const fv_window lw = {0, 0, r->p->w, r->p->h, r->p->low_w, r->p->low_h};  /* padded by edge repeat */
       fv_fovea_box_down(channels(&m->inputs[i]), f->frame_in[i], plan->frame_w, plan->frame_h, r->p->scale, f->low);
       fv_window_gather(&lw, channels(&m->inputs[i]), f->low, r->in[i]);
