@@ -137,6 +137,8 @@ def main():
         pt = weights.get(name, os.path.join(Z.MODELS_DIR, name + ".pt"))
         if family == "multifocal":  # scored through the eye: train.evaluate_multifocal, docs/zoo.md
             continue
+        if family == "lightfield":  # scored per view: train.evaluate_lightfield, docs/zoo.md
+            continue
         if not os.path.exists(pt):
             continue
         model = Z.load_zoo(name, pt)

@@ -57,6 +57,23 @@ MULTIFOCAL_BINDS = {
     "focal_px": "@fovea.focal_px",
 }
 
+LIGHTFIELD_BINDS = {
+    "color": "color.R,color.G,color.B",
+    "depth": "depth.Z",
+    "eyebox": "@fovea.eyebox_m",
+    "focal_px": "@fovea.focal_px",
+}
+
+
+def view_meta(model):
+    """The light-field outputs: one per view, bound to the layer v<ii>_<jj>
+    (the references' file names, docs/frame-format.md), so `fovea run`
+    writes them into one EXR, with fovea.view_count in its header (and the
+    input's eye box and focal length)."""
+    meta = {f"fovea.bind.{v}": ",".join(f"{v}.{c}" for c in "RGB") for v in model.view_names}
+    meta.update({"fovea.view_count": str(model.views), "fovea.output_attrs": "fovea.view_count"})
+    return meta
+
 
 def plane_meta(model):
     """The plane file's header (docs/frame-format.md), recorded in the model's
@@ -96,6 +113,15 @@ def io_spec(model):
         meta.update(plane_meta(model))
         meta["fovea.size_multiple"] = "2"
         meta["fovea.family"] = "multifocal"
+        return ins, outs, dyn, meta
+    if isinstance(model, Z.LightField):
+        ins = ["color", "depth", "eyebox", "focal_px"]
+        outs = list(model.view_names)
+        dyn = {n: hw_axes(1) for n in ["color", "depth"] + outs}
+        meta = {f"fovea.bind.{k}": v for k, v in LIGHTFIELD_BINDS.items()}
+        meta.update(view_meta(model))
+        meta["fovea.size_multiple"] = "2"
+        meta["fovea.family"] = "lightfield"
         return ins, outs, dyn, meta
     ins = ["color", "albedo", "normal", "depth", "roughness"]
     outs = ["color_out"]

@@ -6,6 +6,7 @@ Families
   kpcn      the RDAE predicting per-pixel filter weights (KPCN, Bako et al. 2017)
   deepfocus varifocal defocus network (Xiao et al. 2018)
   multifocal multifocal-display decomposition (DeepFocus' multifocal model)
+  lightfield near-eye light-field views from RGB-D (DeepFocus' light-field model)
 
 Every module takes the *raw* frame tensors named after the EXR layers of the
 frame format and does all pre/post-processing in the graph, so the exported
@@ -15,10 +16,12 @@ ONNX file is self-contained (see docs/model-format.md and docs/zoo.md):
                   -> (color_out, *new_states)
   deepfocus:  forward(color, depth, focus, aperture, focal_px) -> color_out
   multifocal: forward(color, depth, aperture, focal_px) -> planes (M*3 channels)
+  lightfield: forward(color, depth, eyebox, focal_px) -> N*N views (3 channels each)
 
 Only ONNX ops the Fovea importer supports are emitted (Conv, LeakyRelu, Elu,
 Relu, MaxPool, Resize nearest, Concat, Add, Sub, Mul, Div, Log, Exp, Max,
-Clip, Tanh, SpaceToDepth, DepthToSpace, Constant, and for kpcn Softmax and
+Clip, Tanh, SpaceToDepth, DepthToSpace, Constant, for lightfield Pad and
+Slice, and for kpcn Softmax and
 ai.fovea.KernelApply).  export.py checks that.
 
 load_zoo(name) rebuilds the exact exported module from models/<name>.pt.
@@ -44,6 +47,7 @@ ZOO = {
     "kpcn16": ("kpcn", dict(base=16, levels=4, kernel_size=5, residual=False)),
     "deepfocus": ("deepfocus", dict(width=32, depth=8, gated=True, radii=(1, 2, 3, 5, 8))),
     "multifocal": ("multifocal", dict(width=32, depth=8, diopters=(0.2, 0.8, 1.4, 2.0))),
+    "lightfield": ("lightfield", dict(width=32, depth=8, views=3, layers=8)),
 }
 
 # Families not yet shipped as models/<name>.onnx (issue 14's kernel-predicting
@@ -291,6 +295,25 @@ class _D2S(torch.autograd.Function):
         return g.op("DepthToSpace", x, blocksize_i=r, mode_s="DCR")
 
 
+class _Pad(torch.autograd.Function):
+    """Zero padding by m on all four sides, exported as one ONNX Pad with
+    constant pads (F.pad computes them from the shape: ConstantOfShape)."""
+    @staticmethod
+    def forward(ctx, x, m):
+        ctx.m = m
+        return F.pad(x, (m, m, m, m))
+
+    @staticmethod
+    def backward(ctx, g):
+        m = ctx.m
+        return g[:, :, m:-m, m:-m], None
+
+    @staticmethod
+    def symbolic(g, x, m):
+        pads = g.op("Constant", value_t=torch.tensor([0, 0, m, m, 0, 0, m, m], dtype=torch.int64))
+        return g.op("Pad", x, pads, mode_s="constant")
+
+
 def interleaved_body(x, inp, body, outc):
     """DeepFocus' net: SpaceToDepth(2), conv inp + ELU, the body's conv + ELU
     layers with a residual add after every second, conv outc, DepthToSpace(2)."""
@@ -504,6 +527,111 @@ class Multifocal(nn.Module):
         return torch.cat(planes, dim=1)
 
 
+# --- Light field -----------------------------------------------------------------
+
+class LightField(nn.Module):
+    """Near-eye light-field views from the centre view's RGB-D (DeepFocus'
+    light-field model, at CPU scale): an N x N grid of pinhole views over a
+    square eye box (docs/frame-format.md, "Light-field files"), N = `views`.
+
+    Inputs: color, depth, eyebox (the eye box side B, m) and focal_px (P).
+    View (i, j) sits at x = (j - c) B/(N-1), y = (c - i) B/(N-1), c = (N-1)/2,
+    so a pixel at depth z moves by (-(j - c) s, (c - i) s) px with
+    s = P B / ((N-1) z), the disparity of one grid step.
+
+    In graph, first a layered forward warp (DIBR without its hole fill):
+      s = D * eyebox * focal_px / (N-1), D = 1/max(depth, 0.05);
+      layer l = 0..L-1 (L = `layers`, l px of step disparity, l = 0 the
+      farthest) holds the pixels whose s rounds to l (the last also those
+      beyond): w_l = a_l - a_{l+1}, a_l = clip(64 (s - l + 0.5), 0, 1);
+      each view shifts layer l by whole pixels (-(j - c) l, (c - i) l)
+      (Pad + Slice: no MACs) and composites the layers far to near
+      (acc = shifted [w_l color, w_l] + (1 - shifted w_l) * acc);
+      warp_v = acc_color + hole_v * color, hole_v = 1 - acc_alpha: where no
+      layer lands the centre view shows through.
+    For N = 3 this is `fovea baseline lightfield-dibr`'s warp (both round the
+    shift to whole pixels; a nearer layer wins as the z-buffer's nearer
+    sample does) with another hole fill.  Then the net:
+      x = concat(log1p(color), 0.25 D, 0.25 s, hole_v for every view v)
+      -> SpaceToDepth(2) -> conv3x3+ELU (width) -> depth-2 inner conv3x3+ELU
+      layers, a residual add every second -> conv3x3 to 4*3(N*N-1)
+      -> DepthToSpace(2) -> y, and
+      view_v = relu(warp_v + y_v); the centre view is the input colour.
+    One output per view (3 channels, the grid in row order, named as
+    view_names), so `fovea run` writes them as the layers of one EXR.
+    The last conv starts at zero, so the untrained model is the layered warp
+    and training only has to improve on it (holes, sub-pixel shifts)."""
+
+    STEEP = 64.0   # a_l's slope: the layer boundary is 1/64 px of step disparity wide
+
+    def __init__(self, width=32, depth=8, views=3, layers=8):
+        super().__init__()
+        if views < 3 or views % 2 == 0 or layers < 1:
+            raise ValueError(f"views {views} must be odd and >= 3, layers {layers} >= 1")
+        self.width, self.depth, self.views, self.layers = width, depth, views, layers
+        nv = views * views - 1
+        self.inp = conv3((5 + nv) * 4, width)
+        self.body = nn.ModuleList([conv3(width, width) for _ in range(depth - 2)])
+        self.outc = conv3(width, 3 * nv * 4)
+        nn.init.zeros_(self.outc.weight)
+        nn.init.zeros_(self.outc.bias)
+
+    @property
+    def grid(self):
+        """(i, j) of the views other than the centre, in the output's order."""
+        c = (self.views - 1) // 2
+        return [(i, j) for i in range(self.views) for j in range(self.views) if (i, j) != (c, c)]
+
+    @property
+    def view_names(self):
+        return [f"v{i:02d}_{j:02d}" for i in range(self.views) for j in range(self.views)]
+
+    def layer_stack(self, color, s):
+        """[w_l color, w_l] per layer l, [N, 4, H, W] each."""
+        ups = [torch.clamp((s - (l - 0.5)) * self.STEEP, 0.0, 1.0) for l in range(1, self.layers)]
+        out = []
+        for l in range(self.layers):
+            lo = s * 0.0 + 1.0 if l == 0 else ups[l - 1]
+            w = lo - ups[l] if l + 1 < self.layers else lo
+            out.append(torch.cat([color * w, w], dim=1))
+        return out
+
+    @staticmethod
+    def shift(x, dy, dx, m):
+        """x moved by (dy, dx) whole pixels, zeros coming in; |dy|, |dx| <= m."""
+        if dy == 0 and dx == 0:
+            return x
+        p = _Pad.apply(x, m)
+        h0, w0 = m - dy, m - dx
+        h1, w1 = m + dy, m + dx     # what is left after the frame, >= 0
+        return p[:, :, h0:(-h1 if h1 else None), w0:(-w1 if w1 else None)]
+
+    def warp(self, color, s):
+        """([warp_v], [hole_v]) for the views of self.grid."""
+        c = (self.views - 1) // 2
+        stack = self.layer_stack(color, s)
+        warps, holes = [], []
+        for i, j in self.grid:
+            acc = stack[0]
+            for l in range(1, self.layers):
+                sh = self.shift(stack[l], (c - i) * l, -(j - c) * l, c * l)
+                acc = sh + (1.0 - sh[:, 3:4]) * acc
+            hole = 1.0 - acc[:, 3:4]
+            warps.append(acc[:, :3] + hole * color)
+            holes.append(hole)
+        return warps, holes
+
+    def forward(self, color, depth, eyebox, focal_px):
+        diop = recip(torch.clamp(depth, min=MIN_DEPTH))
+        s = diop * (eyebox * (focal_px * (1.0 / (self.views - 1))))
+        warps, holes = self.warp(color, s)
+        x = torch.cat([torch.log(torch.relu(color) + 1.0), diop * 0.25, s * 0.25] + holes, dim=1)
+        y = interleaved_body(x, self.inp, self.body, self.outc)
+        out = [torch.relu(wv + y[:, 3 * k:3 * k + 3]) for k, wv in enumerate(warps)]
+        mid = len(out) // 2
+        return tuple(out[:mid]) + (color,) + tuple(out[mid:])
+
+
 # --- construction / loading ---------------------------------------------------
 
 def build(family, **kw):
@@ -515,6 +643,8 @@ def build(family, **kw):
         return DeepFocus(**kw)
     if family == "multifocal":
         return Multifocal(**kw)
+    if family == "lightfield":
+        return LightField(**kw)
     raise ValueError(f"unknown family {family!r}")
 
 
@@ -582,6 +712,9 @@ def example_inputs(model, h, w, seed=0):
     if isinstance(model, Multifocal):   # depths over the planes' 0.5-5 m and beyond
         return (r(1, 3, h, w) * 2, 0.3 + 8 * r(1, 1, h, w),
                 torch.full((1, 1, 1, 1), 0.02), torch.full((1, 1, 1, 1), 181.5 * w / 64))
+    if isinstance(model, LightField):   # the fixture's camera: step disparities 0.5-9 px at 64 px
+        return (r(1, 3, h, w) * 2, 1.0 + 4 * r(1, 1, h, w),
+                torch.full((1, 1, 1, 1), 0.1), torch.full((1, 1, 1, 1), 181.5 * w / 64))
     normal = r(1, 3, h, w) * 2 - 1
     ins = [r(1, 3, h, w) * 4, r(1, 3, h, w), normal, 1 + 10 * r(1, 1, h, w), r(1, 1, h, w)]
     ins += [0.1 * r(*s) for s in model.state_shapes(h, w)]

@@ -3,6 +3,7 @@
   /usr/bin/python3 host_tools/zoo/train.py rdae16 --minutes 10 [--data data/train]
   /usr/bin/python3 host_tools/zoo/train.py deepfocus --minutes 8 [--data data/focus_train]
   /usr/bin/python3 host_tools/zoo/train.py multifocal --minutes 3 [--data data/stack_train] [--resume]
+  /usr/bin/python3 host_tools/zoo/train.py lightfield --minutes 4 [--data data/lf_train] [--resume]
 
 Denoisers (rdae*, unet*): 7-frame windows of the 8-frame sequences, random
 crops, flips/transposes (normals adjusted), sequences played backwards with
@@ -30,6 +31,19 @@ largest blur of the stack (stack_band: at least 8 px, at most a quarter of
 the crop).  Validation (default tests/data/display): the mean tone-mapped
 PSNR of the retinal image over every accommodation of every stack, beside the
 linear depth blend's (`fovea baseline multifocal-linear`).
+
+Light field (models.LightField) against rendered light fields
+(data/lf_train/lf_<seed>_center.exr and _v<ii>_<jj>.exr, docs/dataset.md),
+whose grid must be the model's N x N: per item a random crop of one light
+field (--crop, even offsets) with flips and transposes that also remap the
+view grid (a horizontal flip swaps columns j and N-1-j, a vertical one rows,
+a transpose (i, j) and (j, i)) and exposure jitter; the loss is focus_loss
+of every view but the centre (the input itself) against its render, masked
+along crop edges inside the frame by the largest shift plus 8 px
+(lf_band).  Validation (default tests/data/display): per light field the
+tone-mapped PSNR of every off-centre view, their mean and the worst, beside
+the centre view unwarped and `fovea baseline lightfield-dibr` (run through
+build/host/fovea when it is built).
 
 Adam (lr 1e-3 -> cosine to 5e-5, betas 0.9/0.99), time-budgeted: it trains for
 --minutes of wall time, then saves models/<name>.pt and exports
@@ -359,6 +373,126 @@ def evaluate_multifocal(model, stacks):
                 psnr_input=float(np.mean(ps_in)))
 
 
+# --- Light-field data -----------------------------------------------------------------
+
+def lf_band(model, band_min=8):
+    """Pixels a view's value depends on beyond its own: the largest whole-pixel
+    shift of the layered warp, plus band_min for the net's reach."""
+    return (model.views - 1) // 2 * (model.layers - 1) + band_min
+
+
+class LightFieldSampler:
+    """Random crops of light fields, the view grid remapped with each flip."""
+
+    def __init__(self, fields, crop=64, band=8, seed=0):
+        self.fields, self.crop, self.band = fields, crop, band
+        self.rng = random.Random(seed)
+
+    def one(self):
+        r = self.rng
+        f = self.fields[r.randrange(len(self.fields))]
+        _, H, W = f["color"].shape
+        c = min(self.crop, H, W) // 2 * 2
+        y, x = 2 * r.randrange((H - c) // 2 + 1), 2 * r.randrange((W - c) // 2 + 1)
+        col, dep = f["color"][:, y:y + c, x:x + c], f["depth"][:, y:y + c, x:x + c]
+        views = f["views"][..., y:y + c, x:x + c]              # [N, N, 3, c, c]
+        if r.random() < 0.5:                                   # columns j <-> N-1-j
+            col, dep, views = col[..., ::-1], dep[..., ::-1], views[:, ::-1, ..., ::-1]
+        if r.random() < 0.5:                                   # rows i <-> N-1-i
+            col, dep, views = col[..., ::-1, :], dep[..., ::-1, :], views[::-1, :, ..., ::-1, :]
+        if r.random() < 0.5:                                   # (i, j) <-> (j, i)
+            col, dep = np.swapaxes(col, -1, -2), np.swapaxes(dep, -1, -2)
+            views = np.swapaxes(np.swapaxes(views, -1, -2), 0, 1)
+        e = math.exp(r.uniform(-0.7, 0.7)) if r.random() < 0.3 else 1.0
+        n = views.shape[0]
+        return dict(color=np.ascontiguousarray(col) * e, depth=np.ascontiguousarray(dep),
+                    reference=np.ascontiguousarray(views).reshape(n * n * 3, c, c) * e,
+                    mask=crop_mask(c, y, x, H, W, min(self.band, c // 4)),
+                    eyebox=np.full((1, 1, 1), f["eyebox_m"], np.float32),
+                    focal_px=np.full((1, 1, 1), f["focal_px"], np.float32))
+
+    def batch(self, n):
+        items = [self.one() for _ in range(n)]
+        return {k: torch.from_numpy(np.stack([it[k] for it in items], 0).astype(np.float32)) for k in items[0]}
+
+
+def off_centre(t, n):
+    """[B, 3 N^2, H, W] -> [B * (N^2 - 1), 3, H, W], the centre view left out."""
+    b, _, h, w = t.shape
+    t = t.reshape(b, n * n, 3, h, w)
+    keep = [k for k in range(n * n) if k != (n * n) // 2]
+    return t[:, keep].reshape(b * len(keep), 3, h, w)
+
+
+def lightfield_loss(model, b, space="log"):
+    out = torch.cat(model(b["color"], b["depth"], b["eyebox"], b["focal_px"]), 1)
+    n = model.views
+    mask = b["mask"][:, None].expand(-1, n * n - 1, -1, -1, -1).reshape(-1, 1, *b["mask"].shape[2:])
+    return focus_loss(off_centre(out, n), off_centre(b["reference"], n), mask, space)
+
+
+_DIBR = {}
+
+
+def dibr_psnrs(field, n):
+    """PSNR of `fovea baseline lightfield-dibr` per off-centre view of the
+    light field (None when build/host/fovea is not built); cached per file."""
+    import subprocess
+    import tempfile
+    import metrics as M
+    exe = os.environ.get("FOVEA_BIN") or os.path.join(D.ROOT, "build", "host", "fovea")
+    src = field["prefix"] + "_center.exr"
+    if src not in _DIBR:
+        _DIBR[src] = None
+        if os.path.exists(exe):
+            with tempfile.TemporaryDirectory() as tmp:
+                r = subprocess.run([exe, "baseline", "lightfield-dibr", "--views", str(n), "--frames", src,
+                                    "--out", tmp], capture_output=True, text=True)
+                if r.returncode == 0:
+                    stem = os.path.join(tmp, os.path.basename(field["prefix"]) + "_center")
+                    got = [D.layers(D.read_exr(f"{stem}_v{i:02d}_{j:02d}.exr")[0], [("color", "RGB")], stem)["color"]
+                           for i in range(n) for j in range(n)]
+                    _DIBR[src] = [M.psnr(g, field["views"][k // n, k % n])
+                                  for k, g in enumerate(got) if k != (n * n) // 2]
+    return _DIBR[src]
+
+
+def evaluate_lightfield(model, fields):
+    """Mean and worst tone-mapped PSNR over the off-centre views of every
+    light field: the model's, the centre view's unwarped and DIBR's."""
+    import metrics as M
+    n = model.views
+    ps, ps_in, ps_dibr = [], [], []
+    model.eval()
+    with torch.no_grad():
+        for f in fields:
+            t = lambda a: torch.from_numpy(np.asarray(a, np.float32))[None]
+            one = torch.full((1, 1, 1, 1), 1.0)
+            out = torch.cat(model(t(f["color"]), t(f["depth"]), one * f["eyebox_m"], one * f["focal_px"]), 1)[0].numpy()
+            for k in range(n * n):
+                if k != (n * n) // 2:
+                    ps.append(M.psnr(out[3 * k:3 * k + 3], f["views"][k // n, k % n]))
+                    ps_in.append(M.psnr(f["color"], f["views"][k // n, k % n]))
+            ps_dibr.extend(dibr_psnrs(f, n) or [])
+    model.train()
+    ev = dict(psnr=float(np.mean(ps)), psnr_worst=float(np.min(ps)), psnr_centre_view=float(np.mean(ps_in)))
+    if ps_dibr:
+        ev.update(psnr_dibr=float(np.mean(ps_dibr)), psnr_dibr_worst=float(np.min(ps_dibr)))
+    return ev
+
+
+def load_light_fields(root, views):
+    out = []
+    for p in D.list_light_fields(root):
+        f = D.load_light_field(p)
+        if f["views"].shape[0] != views:
+            raise SystemExit(f"{p}: a {f['views'].shape[0]}x{f['views'].shape[0]} light field, "
+                             f"the model makes {views}x{views} views")
+        f["prefix"] = p
+        out.append(f)
+    return out
+
+
 # --- checkpoints ------------------------------------------------------------------------
 
 def save_checkpoint(path, model, opt, sampler, step, elapsed, hist, ema):
@@ -418,7 +552,7 @@ def main():
     ap.add_argument("--warmup", type=int, default=0, help="linear lr warm-up steps")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--loss-space", choices=["log", "tm"], default="log",
-                    help="DeepFocus, multifocal: the loss in log1p or in the metrics' tone-mapped space")
+                    help="DeepFocus, multifocal, lightfield: the loss in log1p or in the metrics' tone-mapped space")
     ap.add_argument("--max-seqs", type=int, default=0)
     ap.add_argument("--rescan-minutes", type=float, default=0,
                     help="denoisers: every so often add sequences finished under --data since the start")
@@ -436,14 +570,19 @@ def main():
     torch.set_num_threads(a.threads)
     torch.manual_seed(a.seed)
     family, _ = Z.ZOO[a.name]
-    focus, multifocal = family == "deepfocus", family == "multifocal"
-    sub = {"deepfocus": ("focus_train", "focus"), "multifocal": ("stack_train", "display")}.get(family,
-                                                                                             ("train", "denoise"))
+    focus, multifocal, lightfield = family == "deepfocus", family == "multifocal", family == "lightfield"
+    sub = {"deepfocus": ("focus_train", "focus"), "multifocal": ("stack_train", "display"),
+           "lightfield": ("lf_train", "display")}.get(family, ("train", "denoise"))
     droot = a.data or os.path.join(D.ROOT, "data", sub[0])
     vroot = a.val or os.path.join(D.ROOT, "tests", "data", sub[1])
     ckpt = a.checkpoint or os.path.join(D.ROOT, "data", "checkpoints", a.name + ".ckpt")
     t_load = time.time()
-    if multifocal:
+    if lightfield:
+        proto = Z.build_zoo(a.name)
+        train, val = load_light_fields(droot, proto.views), load_light_fields(vroot, proto.views)
+        sampler = LightFieldSampler(train, a.crop, lf_band(proto), a.seed)
+        batch = a.batch or 4
+    elif multifocal:
         train = [D.load_focal_stack(p) for p in D.list_focal_stacks(droot)]
         val = [D.load_focal_stack(p) for p in D.list_focal_stacks(vroot)]
         sampler = StackSampler(train, Z.build_zoo(a.name).diopters, a.crop, a.accommodations, a.seed)
@@ -484,7 +623,7 @@ def main():
     next_eval = 0.0 if not hist else hist[-1]["t"] + eval_every
     next_ckpt = done + a.ckpt_minutes * 60.0
     next_scan = done + a.rescan_minutes * 60.0
-    evaluate = evaluate_multifocal if multifocal else evaluate_focus if focus else evaluate_denoiser
+    evaluate = evaluate_lightfield if lightfield else evaluate_multifocal if multifocal else evaluate_focus if focus else evaluate_denoiser
     bar = Progress(f"[train] {a.name}", budget, "steps")
     while True:
         el = time.time() - t0
@@ -496,7 +635,9 @@ def main():
         for g in opt.param_groups:
             g["lr"] = lr
         b = sampler.batch(batch)
-        if multifocal:
+        if lightfield:
+            loss, parts = lightfield_loss(model, b, a.loss_space)
+        elif multifocal:
             loss, parts = multifocal_loss(model, b, a.loss_space)
         elif focus:
             out = model(b["color"], b["depth"], b["focus"], b["aperture"], b["focal_px"])
@@ -522,7 +663,7 @@ def main():
             bar.clear()
             print(f"[eval] {a.name} {json.dumps(ev)}", flush=True)
             next_eval = el + eval_every
-        if a.rescan_minutes > 0 and not (focus or multifocal) and el >= next_scan:
+        if a.rescan_minutes > 0 and not (focus or multifocal or lightfield) and el >= next_scan:
             rescan_sequences(droot, dirs, sampler, a.max_seqs)
             next_scan = el + a.rescan_minutes * 60.0
         if el >= next_ckpt:
