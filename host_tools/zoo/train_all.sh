@@ -17,4 +17,8 @@ $T deepfocus --minutes 25 --crop 128 --batch 4 --lr 5e-4 --warmup 200 --loss-spa
 $T multifocal --data tests/data/display --minutes 3 --batch 2 \
   --note "smoke model: trained on the committed fixture stack 09201 only, to prove the loop; no quality claim" \
   --log "$LOG/multifocal.json" > "$LOG/multifocal.log" 2>&1
+# the light-field smoke model: the committed fixture light field only (docs/zoo.md)
+$T lightfield --data tests/data/display --minutes 4 --batch 2 --crop 48 \
+  --note "smoke model: 4 min on the one 3x3 fixture light field (tests/data/display/lf_09202), its validation the same file; no quality claim" \
+  --log "$LOG/lightfield.json" > "$LOG/lightfield.log" 2>&1
 nice -n 10 /usr/bin/python3 host_tools/zoo/evaluate.py --json models/eval.json
