@@ -140,8 +140,14 @@ def assert_same_outputs(a, b, what, tol_ulp=0):
             assert ulp <= tol_ulp, f"{what} {rel}: {ulp} ULP > {tol_ulp}"
 
 
+# zoo models with their own suite, left out of this one's zoo matrix (CI time):
+# lightfield (tests/py/test_lightfield.py)
+OWN_SUITE = ("lightfield",)
+
+
 def zoo_models():
-    return sorted(os.path.basename(p)[:-5] for p in glob.glob(os.path.join(ROOT, "models", "*.onnx")))
+    return sorted(n for n in (os.path.basename(p)[:-5] for p in glob.glob(os.path.join(ROOT, "models", "*.onnx")))
+                  if n not in OWN_SUITE)
 
 
 def check_int8(model, frames_dir, tmp, h, w, boards):

@@ -695,7 +695,10 @@ def hard_check(model, precision, case, got, old_bar, bad):
 
 
 def zoo_all():
-    return sorted(os.path.basename(p)[:-5] for p in glob.glob(os.path.join(MODELS, "*.onnx")))
+    """Every zoo model but those with their own suite (test_codegen.OWN_SUITE:
+    lightfield, tests/py/test_lightfield.py)."""
+    return sorted(n for n in (os.path.basename(p)[:-5] for p in glob.glob(os.path.join(MODELS, "*.onnx")))
+                  if n != "lightfield")
 
 
 def fixture_frames(model):
