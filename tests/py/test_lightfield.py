@@ -7,7 +7,6 @@ with a calibration is close to fp32; the generated int8 code equals `fovea
 run --precision int8` bit for bit on the host and under qemu (cortex-a76,
 cortex-a53); the untrained model is its layered warp; a training checkpoints
 and resumes.  Not in test_codegen's zoo matrix (CI time): this suite covers it."""
-import glob
 import os
 import subprocess
 import sys
@@ -21,9 +20,10 @@ from fvtest import FOVEA, ROOT, read_exr, test
 
 sys.path.insert(0, os.path.join(ROOT, "host_tools", "zoo"))
 torch.set_num_threads(1)
-# test_codegen's compile/build/run helpers, without its tests
+# test_codegen's compile/build/run helpers and test_multifocal's, without their tests
 _own = len(fvtest._tests)
 import test_codegen as CG  # noqa: E402
+from test_multifocal import check_training_resumes, fovea, rel_l2  # noqa: E402
 del fvtest._tests[_own:]
 
 MODEL = os.path.join(ROOT, "models", "lightfield.onnx")
@@ -31,18 +31,7 @@ PREFIX = os.path.join(ROOT, "tests", "data", "display", "lf_09202")
 CENTER = PREFIX + "_center.exr"
 VIEWS = [f"v{i:02d}_{j:02d}" for i in range(3) for j in range(3)]
 REL_L2_FP32 = 1e-5      # fp32 reference against torch, as tests/py/test_float_vs_torch.py
-REL_L2_INT8 = 0.05      # int8 views against fp32 (see test: measured on the smoke model)
-
-
-def fovea(*args):
-    r = subprocess.run([FOVEA, *args], capture_output=True, text=True, errors="replace")
-    assert r.returncode == 0, f"fovea {' '.join(args[:2])}: {r.stderr.strip()}"
-    return r
-
-
-def rel_l2(a, b):
-    a, b = np.asarray(a, np.float64).ravel(), np.asarray(b, np.float64).ravel()
-    return np.linalg.norm(a - b) / max(np.linalg.norm(b), 1e-30)
+REL_L2_INT8 = 0.05      # int8 views against fp32 (measured 0.0107 on this smoke model, 1784351b69f9)
 
 
 def views_of(path):
@@ -117,8 +106,20 @@ def untrained_model_is_the_layered_warp():
 
 
 @test
+def a_frame_without_an_eye_box_is_one_line():
+    """A focal-stack frame has no fovea.eyebox_m: one line naming the file and the attribute."""
+    stack = os.path.join(ROOT, "tests", "data", "display", "stack_09201_f00.exr")
+    with tempfile.TemporaryDirectory() as tmp:
+        r = subprocess.run([FOVEA, "run", MODEL, "--precision", "fp32", "--frames", stack, "--out",
+                            os.path.join(tmp, "o")], capture_output=True, text=True)
+    lines = [l for l in r.stderr.splitlines() if l.strip()]
+    assert r.returncode > 0 and len(lines) == 1, (r.returncode, r.stderr)
+    assert "stack_09201_f00.exr" in lines[0] and "fovea.eyebox_m" in lines[0], lines[0]
+
+
+@test
 def generated_int8_bit_exact_on_host_and_under_qemu():
-    """64x64, the fixture and its mirror image; host (and 3 threads), a76, a53."""
+    """64x64, the fixture and its mirror image; host, a76, a53."""
     ch, attrs = read_exr(CENTER)
     with tempfile.TemporaryDirectory() as tmp:
         fdir = os.path.join(tmp, "frames")
@@ -130,32 +131,25 @@ def generated_int8_bit_exact_on_host_and_under_qemu():
             np.save(os.path.join(d, "depth.npy"), img(["depth.Z"]))
             np.save(os.path.join(d, "eyebox.npy"), np.full((1, 1, 1, 1), attrs["fovea.eyebox_m"], np.float32))
             np.save(os.path.join(d, "focal_px.npy"), np.full((1, 1, 1, 1), attrs["fovea.focal_px"], np.float32))
-        boards = ["host"] if CG.SANITIZE else ["host", "a76", "a53"]
-        CG.check_int8(MODEL, fdir, tmp, 64, 64, boards)
+        frames = os.path.join(fdir, "*")
+        q, ref = os.path.join(tmp, "q.fvq"), os.path.join(tmp, "ref")
+        fovea("calibrate", MODEL, "--frames", frames, "-o", q)
+        fovea("run", MODEL, "--precision", "int8", "--qparams", q, "--frames", frames, "--out", ref)
+        # one build per board (~15 s of CPU each): no 3-thread build, which
+        # test_codegen's zoo matrix checks on the same kernels
+        for board in ["host"] if CG.SANITIZE else ["host", "a76", "a53"]:
+            d = CG.compile_model(MODEL, "int8", q, tmp, 64, 64, board)
+            out = os.path.join(tmp, f"out_{board}")
+            CG.run_generated(d, frames, out, CG.build(d, board))
+            CG.assert_same_outputs(out, ref, f"lightfield int8 on {board}")
 
 
 @test
 def training_checkpoints_and_resumes():
     """train.py lightfield on the fixture for 2 s, then --resume to 4 s: the
     second run starts at the first one's step and time and goes on."""
-    import json
-    train = os.path.join(ROOT, "host_tools", "zoo", "train.py")
-    with tempfile.TemporaryDirectory() as tmp:
-        ck, log = os.path.join(tmp, "m.ckpt"), os.path.join(tmp, "log.json")
-        base = [sys.executable, train, "lightfield", "--data", os.path.dirname(CENTER), "--batch", "1",
-                "--crop", "32", "--no-export", "--out-dir", tmp, "--checkpoint", ck, "--log", log]
-        r = subprocess.run(base + ["--minutes", str(2 / 60)], capture_output=True, text=True)
-        assert r.returncode == 0, r.stderr[-2000:]
-        first = torch.load(ck)
-        assert first["step"] >= 1 and os.path.exists(os.path.join(tmp, "lightfield.pt"))
-        r = subprocess.run(base + ["--minutes", str(4 / 60), "--resume"], capture_output=True, text=True)
-        assert r.returncode == 0, r.stderr[-2000:]
-        assert f"resumed from {ck} at step {first['step']}" in r.stdout, r.stdout[-2000:]
-        second = torch.load(ck)
-        hist = json.load(open(log))["history"]
-        assert second["step"] > first["step"] and second["elapsed"] > first["elapsed"], (first["step"], second["step"])
-        assert hist[-1]["step"] == second["step"] and len(hist) > len(first["hist"])
-        assert "psnr_worst" in hist[-1] and "psnr_centre_view" in hist[-1], hist[-1]
+    hist = check_training_resumes("lightfield", os.path.dirname(CENTER), "--crop", "32")
+    assert "psnr_worst" in hist[-1] and "psnr_centre_view" in hist[-1], hist[-1]
 
 
 if __name__ == "__main__":

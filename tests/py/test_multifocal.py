@@ -131,21 +131,19 @@ def a_bad_output_attrs_list_is_one_line():
         assert "bad.onnx" in lines[0] and "fovea.no_such_key" in lines[0], lines[0]
 
 
-@test
-def training_checkpoints_and_resumes():
-    """train.py multifocal on the fixture stack for 2 s, then --resume to 4 s:
-    the second run starts at the first one's step and time and goes on."""
+def check_training_resumes(name, data, *extra):
+    """train.py NAME on DATA for 2 s, then --resume to 4 s: the second run
+    starts at the first one's step and time and goes on; returns the history."""
     import json
     train = os.path.join(ROOT, "host_tools", "zoo", "train.py")
     with tempfile.TemporaryDirectory() as tmp:
         ck, log = os.path.join(tmp, "m.ckpt"), os.path.join(tmp, "log.json")
-        base = [sys.executable, train, "multifocal", "--data", os.path.dirname(STACK), "--batch", "1",
-                "--crop", "32", "--accommodations", "2", "--no-export", "--out-dir", tmp,
-                "--checkpoint", ck, "--log", log]
+        base = [sys.executable, train, name, "--data", data, "--batch", "1", *extra,
+                "--no-export", "--out-dir", tmp, "--checkpoint", ck, "--log", log]
         r = subprocess.run(base + ["--minutes", str(2 / 60)], capture_output=True, text=True)
         assert r.returncode == 0, r.stderr[-2000:]
         first = torch.load(ck)
-        assert first["step"] >= 1 and os.path.exists(os.path.join(tmp, "multifocal.pt"))
+        assert first["step"] >= 1 and os.path.exists(os.path.join(tmp, name + ".pt"))
         r = subprocess.run(base + ["--minutes", str(4 / 60), "--resume"], capture_output=True, text=True)
         assert r.returncode == 0, r.stderr[-2000:]
         assert f"resumed from {ck} at step {first['step']}" in r.stdout, r.stdout[-2000:]
@@ -153,6 +151,14 @@ def training_checkpoints_and_resumes():
         hist = json.load(open(log))["history"]
         assert second["step"] > first["step"] and second["elapsed"] > first["elapsed"], (first["step"], second["step"])
         assert hist[-1]["step"] == second["step"] and len(hist) > len(first["hist"])
+        return hist
+
+
+@test
+def training_checkpoints_and_resumes():
+    """train.py multifocal on the fixture stack for 2 s, then --resume to 4 s:
+    the second run starts at the first one's step and time and goes on."""
+    check_training_resumes("multifocal", os.path.dirname(STACK), "--crop", "32", "--accommodations", "2")
 
 
 if __name__ == "__main__":
