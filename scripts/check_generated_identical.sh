@@ -88,6 +88,7 @@ for m in $models; do
   case $m in
   deepfocus) frames="$new/tests/data/focus/view_0910*_f*.exr" ;;
   multifocal) frames="$new/tests/data/display/stack_09201_f*.exr" ;;
+  lightfield) frames="$new/tests/data/display/lf_09202_center.exr" ;;
   *) frames="$new/tests/data/denoise/seq_09001/*.exr" ;;
   esac
   for side in base new; do
