@@ -21,6 +21,9 @@ typedef struct fv_emit_opts {
    * outputs are frame->frame_w x frame_h, edge-padded in and cropped out.  NULL:
    * the frame is the graph's size (and no padding code is emitted). */
   const fv_window *frame;
+  /* 1: chains with a blur-reach gate skip the bands where it is all zero
+   * (fovea compile --skip-unblurred, emit_skip.c); 0: no skipping code */
+  int skip_unblurred;
 } fv_emit_opts;
 
 /* Writes DIR/model.c, model.h, weights.c, weights.h, model_run.c, Makefile and
@@ -56,5 +59,9 @@ fv_status fv_emit_foveated(const fv_emit_foveated_opts *o, const char *dir, fv_e
 /* Whether the emitter can run node `node` inside a band of a fused chain for
  * this board (fv_plan_config.can_band). */
 int fv_emit_can_band(const fv_graph *g, int node, const fv_board *board);
+
+/* How many chains of tp can skip bands whose blur-reach gate is all zero
+ * (emit_skip.c): fovea compile --skip-unblurred refuses a model with none. */
+int fv_skip_count_chains(const fv_graph *g, const fv_tile_plan *tp);
 
 #endif

@@ -399,6 +399,39 @@ static fv_status emit_band_node(emitter *e, int ni, const fv_tile_chain *ch, fv_
   return FV_OK;
 }
 
+/* --skip-unblurred (emit_skip.c): skip_band = whether the gate is zero over
+ * the rows of the gated Mul's output that this band computes. */
+static void emit_skip_test(emitter *e, const fv_tile_chain *ch, const fv_skip *s) {
+  const fv_node *m = &e->g->nodes[s->mul];
+  const int km = fv_tile_find(ch, m->outputs[0]);
+  bview gv;
+  band_view(e, ch, m, s->gate_input, &gv);
+  char row0[32], ptr[320];
+  snprintf(row0, sizeof row0, "r[%d]", 2 * km);
+  band_ptr(&gv, "ch", row0, ptr, sizeof ptr);
+  FILE *c = e->c;
+  fprintf(c, "      /* the gate %s over this band's rows: all zero, the layers it multiplies are skipped */\n",
+          e->g->tensors[m->inputs[s->gate_input]].name);
+  fprintf(c, "      skip_band = 1;\n      for (int ch = 0; ch < %lld && skip_band; ch++) {\n", gv.step == 2 ? 1LL : gv.chans);
+  fprintf(c, "        const float *gate = %s;\n", ptr);
+  fprintf(c, "        for (size_t i = 0; i < (size_t)(r[%d] - r[%d]) * %lld; i++)\n", 2 * km + 1, 2 * km, gv.width);
+  fputs("          if (gate[i] != 0.0f) {\n            skip_band = 0;\n            break;\n          }\n      }\n", c);
+}
+
+/* In a skipped band the Mul's y operand holds no value of this band: zero
+ * its rows, so that the Mul computes 0 * 0 (emit_skip.c says why that gives the same bits). */
+static void emit_skip_zero_y(emitter *e, const fv_tile_chain *ch, const fv_skip *s) {
+  const fv_node *m = &e->g->nodes[s->mul];
+  const int km = fv_tile_find(ch, m->outputs[0]);
+  bview yv;
+  band_view(e, ch, m, s->y_input, &yv);
+  char row0[32], ptr[320];
+  snprintf(row0, sizeof row0, "r[%d]", 2 * km);
+  band_ptr(&yv, "ch", row0, ptr, sizeof ptr);
+  fprintf(e->c, "    if (skip_band)\n      for (int ch = 0; ch < %lld; ch++)\n", yv.chans);
+  fprintf(e->c, "        memset(%s, 0, (size_t)(r[%d] - r[%d]) * %lld * sizeof(float));\n", ptr, 2 * km + 1, 2 * km, yv.width);
+}
+
 /* Chain ch: a loop over its bands, each running every node of the chain on
  * the rows that band needs, from a table of them (tiling.h). */
 fv_status fv_emit_chain(emitter *e, int ci, char *emitted, fv_error *err) {
@@ -427,12 +460,22 @@ fv_status fv_emit_chain(emitter *e, int ci, char *emitted, fv_error *err) {
     for (int b = 0; b < ch->num_bands; b++) fprintf(c, "%s%d", b ? ", " : "", held_from(ch, kin, k, b));
     fputs("};\n", c);
   }
+  fv_skip s = {0};
+  const int skip = e->o->skip_unblurred && fv_skip_find(e->g, ch, &s);
   fprintf(c, "    for (int band = 0; band < %d; band++) {\n      const int32_t *r = rows[band];\n", ch->num_bands);
+  if (skip) fputs("      int skip_band = 0;  /* 1: the gate is zero over this band's rows (--skip-unblurred) */\n", c);
+  if (skip && s.check_after < 0) emit_skip_test(e, ch, &s);
   fv_status st = FV_OK;
   for (int i = 0; !st && i < ch->num_nodes; i++) {
+    const int wrap = skip && !s.keep[i] && i > s.check_after;
+    if (wrap) fputs("    if (!skip_band) {\n", c);
+    if (skip && ch->nodes[i] == s.mul) emit_skip_zero_y(e, ch, &s);
     fv_emit_constants(e, ch->nodes[i], emitted);
     st = emit_band_node(e, ch->nodes[i], ch, err);
+    if (wrap) fputs("    }\n", c);
+    if (skip && i == s.check_after) emit_skip_test(e, ch, &s);
   }
+  fv_skip_free(&s);
   fputs("    }\n", c);
   for (int k = 0; k < ch->num_tensors; k++) {  /* what the last band held */
     const int t = ch->tensors[k].tensor;

@@ -18,6 +18,7 @@
 #include "ir.h"
 #include "lower_s8.h"
 #include "node_params.h"
+#include "tiling.h"
 #include "planner.h"
 #include "shape.h"
 
@@ -99,6 +100,17 @@ fv_status fv_emit_node(emitter *e, int ni, fv_error *err);
 /* emit_model.c: model.c around the layer calls in body, and model.h */
 fv_status fv_emit_model_c(emitter *e, FILE *body, fv_error *err);
 fv_status fv_emit_model_h(const emitter *e, const char *dir, fv_error *err);
+
+/* emit_skip.c: a chain's skippable bands: out = Relu(Add(x, Mul(y, gate))),
+ * and keep[i], whether chain node i still runs in a band whose gate is zero. */
+typedef struct fv_skip {
+  int mul, gate_input, y_input;  /* the Mul node and its operands */
+  int gate_node;                 /* the Clip that makes the gate */
+  int check_after;               /* chain position after which the gate is tested */
+  char *keep;                    /* per chain node, owned */
+} fv_skip;
+int fv_skip_find(const fv_graph *g, const fv_tile_chain *ch, fv_skip *s);
+void fv_skip_free(fv_skip *s);
 
 /* emit_bands.c */
 int fv_emit_band_ok(const emitter *e, const fv_node *n);

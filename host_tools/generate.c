@@ -40,7 +40,11 @@ fv_status fv_generate_emit(const fv_compile_opts *o, fv_compiled *c, const char 
   char *dot = strrchr(name, '.');
   if (dot) *dot = 0;
   fv_emit_opts eo = {name, o->model_path, o->precision_name, &c->board, c->board.cflags, &c->plan.tiles,
-                     c->model.padded ? &c->model.win : NULL};
+                     c->model.padded ? &c->model.win : NULL, o->skip_unblurred};
+  if (o->skip_unblurred && !fv_skip_count_chains(&c->model.graph, &c->plan.tiles))
+    return fv_fail(err, FV_ERR_UNSUPPORTED,
+                   "%s: --skip-unblurred: no fused chain ends in Relu(x + y * gate) with a Clip gate from 0 "
+                   "(a gated model such as DeepFocus, int8, tiled)", o->model_path);
   return fv_emit(&c->model.graph, &c->plan.tiled, &eo, dir, err);
 }
 

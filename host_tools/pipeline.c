@@ -11,7 +11,7 @@
 
 static const char *compile_usage =
     "usage: fovea compile MODEL.onnx --precision int8|fp16|fp32|mixed [--qparams Q.fvq] [--board BOARD]\n"
-    "                     [--size WxH] [--untiled] [--band-rows N] -o DIR\n"
+    "                     [--size WxH] [--untiled] [--band-rows N] [--skip-unblurred] -o DIR\n"
     "       fovea compile MODEL.onnx --plan [--precision int8|fp16|fp32] [--board BOARD] [--size WxH]\n"
     "                     [--untiled] [--band-rows N] [--io arena|caller]\n"
     "  -o DIR: writes DIR/: model.c and model.h (the fv_model of include/fovea/model.h), weights.c\n"
@@ -32,6 +32,10 @@ static const char *compile_usage =
     "  --untiled       run every layer on whole tensors (default: chains of row-local layers fused\n"
     "                  over row bands sized to the board's caches, as --plan shows)\n"
     "  --band-rows N   force bands of N rows on every chain (testing tile plans)\n"
+    "  --skip-unblurred  (-o) a band of a chain that ends in Relu(x + y * gate), gate a Clip from 0\n"
+    "                  (DeepFocus's blur-reach gate), runs only the gate and that tail where the gate\n"
+    "                  is zero over its rows: the same bits, cost following the defocused area\n"
+    "                  (docs/foveation.md); refused for a model or untiled compile with no such chain\n"
     "  --io caller     (--plan) graph inputs and outputs stay in the caller's buffers, read and written\n"
     "                  in place, each input's clamp a fovea.Sanitize layer\n"
     "  --io arena      (--plan) they are copied into the arena (a what-if)\n"
@@ -62,6 +66,8 @@ static int check_mode(fv_compile_opts *o, const char *qparams) {
   if (!o->plan && o->io != FV_IO_AUTO) return bad("only with --plan (the generated code decides)", "--io", NULL);
   if (o->plan && o->foveated) return bad("a foveated compile writes code (-o)", "--foveated", o->foveated);
   if (o->fovea_radius && !o->foveated) return bad("only with --foveated CONFIG", "--fovea-radius", NULL);
+  if (o->skip_unblurred && (o->plan || o->foveated))
+    return bad("only for a plain compile with -o (not --plan or --foveated)", "--skip-unblurred", NULL);
   if (fv_parse_precision(o->precision_name, &o->precision) || o->precision.acc != FV_PRECISION_FP32)
     return bad("expected int8, fp16, fp32 or mixed", "--precision", o->precision_name);
   if (o->plan && o->precision.mode == FV_MODE_MIXED)
@@ -81,6 +87,7 @@ int fv_compile_parse_args(int argc, char **argv, fv_compile_opts *o) {
     }
     if (!strcmp(a, "--plan")) o->plan = 1;
     else if (!strcmp(a, "--untiled")) o->untiled = 1;
+    else if (!strcmp(a, "--skip-unblurred")) o->skip_unblurred = 1;
     else if (a[0] != '-' && !o->model_path) o->model_path = a;
     else if (!v || a[0] != '-') {
       fprintf(stderr, "fovea compile: unexpected argument '%s'\n%s", a, compile_usage);

@@ -39,6 +39,7 @@ typedef struct fv_compile_opts {
   fv_compile_io io;             /* --plan --io; AUTO: as the generated code does it */
   const char *foveated;         /* --foveated CONFIG: the foveated entry (host_tools/generate_foveated.c) */
   int fovea_radius;             /* --fovea-radius PX: > 0 overrides the config's disc */
+  int skip_unblurred;           /* --skip-unblurred: bands whose blur-reach gate is zero are skipped */
 } fv_compile_opts;
 
 void fv_compile_opts_default(fv_compile_opts *o);

@@ -458,5 +458,77 @@ def generated_foveated_paths_are_plain_compiles_and_bad_use_fails_in_one_line():
         assert r.returncode != 0 and len(lines) == 1 and what in lines[0], (extra, r.stderr)
 
 
+def focus_view(w, h, defocused_rows, seed):
+    """DeepFocus inputs whose depth is off the focus distance on the top
+    `defocused_rows` rows only (all of them: h, none: 0); the blur reach then
+    spreads the gate at most 10 rows further.  color holds some +0 and -0."""
+    rng = np.random.default_rng(seed)
+    color = rng.random((1, 3, h, w), dtype=np.float32)
+    color.flat[::7] = 0.0
+    color.flat[3::11] = -0.0
+    depth = np.ones((1, 1, h, w), np.float32)
+    depth[:, :, :defocused_rows] = 0.2
+    scalar = lambda v: np.full((1, 1, 1, 1), v, np.float32)
+    return {"color": color, "depth": depth, "focus": scalar(1.0), "aperture": scalar(0.05), "focal_px": scalar(100.0)}
+
+
+@test
+def generated_deepfocus_skips_unblurred_bands_bit_exact():
+    """`fovea compile --skip-unblurred` (DeepFocus int8, 96x64 in 4 bands of
+    16 rows): the skipping code's outputs equal the plain compile's and
+    `fovea run`'s bit for bit on views with none, the top 3 rows (the gate
+    then reaches rows 0-12, 20% of the frame) and all rows off focus; the
+    layers it multiplies ran in 4, 1 and 0 of the 4 bands (profile trace)."""
+    import json
+    w, h = 96, 64
+    d = os.path.join(TMP, "skip")
+    views = {"none": 0, "top": 3, "all": h}
+    for i, (name, rows) in enumerate(views.items()):
+        os.makedirs(os.path.join(d, "views", name), exist_ok=True)
+        for k, v in focus_view(w, h, rows, 300 + i).items():
+            np.save(os.path.join(d, "views", name, k + ".npy"), v)
+    frames = os.path.join(d, "views", "*")
+    q = os.path.join(d, "q.fvq")
+    subprocess.run([FOVEA, "calibrate", zoo("deepfocus"), "--frames", frames, "-o", q], check=True, capture_output=True)
+    ref = os.path.join(d, "ref")
+    subprocess.run([FOVEA, "run", zoo("deepfocus"), "--precision", "int8", "--qparams", q, "--frames", frames,
+                    "--out", ref], check=True, capture_output=True)
+    outs = {}
+    for kind, extra in [("plain", []), ("skip", ["--skip-unblurred"])]:
+        g = os.path.join(d, "gen_" + kind)
+        subprocess.run([FOVEA, "compile", zoo("deepfocus"), "--precision", "int8", "--qparams", q, "--size", f"{w}x{h}",
+                        "--band-rows", "16", *extra, "-o", g], check=True, capture_output=True)
+        with open(os.path.join(g, "model.c")) as f:
+            assert ("skip_band" in f.read()) == (kind == "skip"), kind
+        binary = "model_run_profile" if kind == "skip" else "model_run"  # one build each: the trace's is below
+        subprocess.run(["make", "-s", "-C", g, binary], check=True, capture_output=True)
+        outs[kind] = os.path.join(d, "out_" + kind)
+        subprocess.run([os.path.join(g, binary), "--frames", frames, "--out", outs[kind]], check=True, capture_output=True)
+    for name in views:
+        want = np.load(os.path.join(ref, name, "color_out.npy"))
+        for kind in outs:
+            got = np.load(os.path.join(outs[kind], name, "color_out.npy"))
+            bad = np.flatnonzero(got.view(np.uint32) != want.view(np.uint32))
+            assert bad.size == 0, f"{name} view, {kind}: {bad.size} of {got.size} values differ from fovea run"
+    # which bands ran the network: events of the last convolution, one per band that ran it
+    g = os.path.join(d, "gen_skip")
+    for name, want_bands in [("none", 0), ("top", 1), ("all", 4)]:
+        trace = os.path.join(d, f"trace_{name}.json")
+        subprocess.run([os.path.join(g, "model_run_profile"), "--frames", os.path.join(d, "views", name), "--out",
+                        os.path.join(d, "out_prof"), "--profile", trace], check=True, capture_output=True)
+        with open(trace) as f:
+            events = json.load(f)["traceEvents"]
+        ran = sum(1 for e in events if e.get("name") == "/outc/Conv")
+        gates = sum(1 for e in events if e.get("name") == "/Clip_2")
+        print(f"  {name} view: the network ran in {ran} of {gates} bands", flush=True)
+        assert gates == 4 and ran == want_bands, (name, ran, gates)
+    r = subprocess.run([FOVEA, "compile", zoo("unet16"), "--precision", "int8", "--plan", "--skip-unblurred"],
+                       capture_output=True, text=True)
+    assert r.returncode != 0 and len(r.stderr.strip().splitlines()) == 1 and "--skip-unblurred" in r.stderr, r.stderr
+    r = subprocess.run([FOVEA, "compile", zoo("deepfocus"), "--precision", "int8", "--qparams", q, "--size", f"{w}x{h}",
+                        "--skip-unblurred", "-o", os.path.join(d, "gen_untiled")], capture_output=True, text=True)
+    assert r.returncode != 0 and len(r.stderr.strip().splitlines()) == 1 and "no fused chain" in r.stderr, r.stderr
+
+
 if __name__ == "__main__":
     fvtest.main()
