@@ -399,16 +399,24 @@ static fv_status emit_band_node(emitter *e, int ni, const fv_tile_chain *ch, fv_
   return FV_OK;
 }
 
+/* --skip-unblurred: operand `input` of the gated Mul, and its pointer at
+ * channel `ch`, at the first row of the Mul's output that the band computes. */
+static void skip_operand(emitter *e, const fv_tile_chain *ch, const fv_skip *s, int input, bview *v, char *ptr, size_t size) {
+  const fv_node *m = &e->g->nodes[s->mul];
+  char row0[32];
+  snprintf(row0, sizeof row0, "r[%d]", 2 * fv_tile_find(ch, m->outputs[0]));
+  band_view(e, ch, m, input, v);
+  band_ptr(v, "ch", row0, ptr, size);
+}
+
 /* --skip-unblurred (emit_skip.c): skip_band = whether the gate is zero over
  * the rows of the gated Mul's output that this band computes. */
 static void emit_skip_test(emitter *e, const fv_tile_chain *ch, const fv_skip *s) {
   const fv_node *m = &e->g->nodes[s->mul];
   const int km = fv_tile_find(ch, m->outputs[0]);
   bview gv;
-  band_view(e, ch, m, s->gate_input, &gv);
-  char row0[32], ptr[320];
-  snprintf(row0, sizeof row0, "r[%d]", 2 * km);
-  band_ptr(&gv, "ch", row0, ptr, sizeof ptr);
+  char ptr[320];
+  skip_operand(e, ch, s, s->gate_input, &gv, ptr, sizeof ptr);
   FILE *c = e->c;
   fprintf(c, "      /* the gate %s over this band's rows: all zero, the layers it multiplies are skipped */\n",
           e->g->tensors[m->inputs[s->gate_input]].name);
@@ -421,13 +429,10 @@ static void emit_skip_test(emitter *e, const fv_tile_chain *ch, const fv_skip *s
 /* In a skipped band the Mul's y operand holds no value of this band: zero
  * its rows, so that the Mul computes 0 * 0 (emit_skip.c says why that gives the same bits). */
 static void emit_skip_zero_y(emitter *e, const fv_tile_chain *ch, const fv_skip *s) {
-  const fv_node *m = &e->g->nodes[s->mul];
-  const int km = fv_tile_find(ch, m->outputs[0]);
+  const int km = fv_tile_find(ch, e->g->nodes[s->mul].outputs[0]);
   bview yv;
-  band_view(e, ch, m, s->y_input, &yv);
-  char row0[32], ptr[320];
-  snprintf(row0, sizeof row0, "r[%d]", 2 * km);
-  band_ptr(&yv, "ch", row0, ptr, sizeof ptr);
+  char ptr[320];
+  skip_operand(e, ch, s, s->y_input, &yv, ptr, sizeof ptr);
   fprintf(e->c, "    if (skip_band)\n      for (int ch = 0; ch < %lld; ch++)\n", yv.chans);
   fprintf(e->c, "        memset(%s, 0, (size_t)(r[%d] - r[%d]) * %lld * sizeof(float));\n", ptr, 2 * km + 1, 2 * km, yv.width);
 }

@@ -313,7 +313,8 @@ def compile_flags_of_one_mode_are_refused_in_the_other():
     one line naming the flag, exit 2, before any file is read."""
     for args, flag in [(["--plan", "-o", "x"], "-o"), (["-o", "x", "--io", "arena"], "--io"),
                        (["--plan", "--io", "disk"], "--io"), (["-o", "x", "--precision", "fp32-fast"], "--precision"),
-                       (["--plan", "--precision", "mixed"], "--precision"), (["-o", "x", "--size", "0x9"], "--size")]:
+                       (["--plan", "--precision", "mixed"], "--precision"), (["-o", "x", "--size", "0x9"], "--size"),
+                       (["--plan", "--skip-unblurred"], "--skip-unblurred")]:
         r = fovea("compile", "m.onnx", *args)
         assert r.returncode == 2, f"{args}: exit {r.returncode}, {r.stderr!r}"
         assert_clean_failure(r, flag)

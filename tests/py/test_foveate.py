@@ -12,7 +12,9 @@
 - Under a saccade the recurrent state is refreshed from the first ring; the disc
   error frame by frame after the jump is within the documented bounds.
 - `fovea compare --gaze`: the disc PSNR of the foveated frame equals the full model's.
-- `fovea budget --foveated`: per-ring costs are the cost model's at each size."""
+- `fovea budget --foveated`: per-ring costs are the cost model's at each size.
+- `fovea compile --skip-unblurred` (DeepFocus int8): bands whose blur-reach gate
+  is zero are skipped, with outputs bit-identical to the plain compile and `fovea run`."""
 import os
 import re
 import shutil
