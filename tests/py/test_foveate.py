@@ -15,6 +15,7 @@
 - `fovea budget --foveated`: per-ring costs are the cost model's at each size.
 - `fovea compile --skip-unblurred` (DeepFocus int8): bands whose blur-reach gate
   is zero are skipped, with outputs bit-identical to the plain compile and `fovea run`."""
+import json
 import os
 import re
 import shutil
@@ -480,8 +481,7 @@ def generated_deepfocus_skips_unblurred_bands_bit_exact():
     16 rows): the skipping code's outputs equal the plain compile's and
     `fovea run`'s bit for bit on views with none, the top 3 rows (the gate
     then reaches rows 0-12, 20% of the frame) and all rows off focus; the
-    layers it multiplies ran in 4, 1 and 0 of the 4 bands (profile trace)."""
-    import json
+    layers it multiplies ran in 0, 1 and 4 of the 4 bands (profile trace)."""
     w, h = 96, 64
     d = os.path.join(TMP, "skip")
     views = {"none": 0, "top": 3, "all": h}
