@@ -2,6 +2,9 @@
 #include <errno.h>
 #include <glob.h>
 #include <libgen.h>
+#ifdef __GLIBC__
+#include <malloc.h>
+#endif
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -402,6 +405,13 @@ static int gaze_options(void) {
 }
 
 int fv_cmd_run(int argc, char **argv) {
+#ifdef __GLIBC__
+  /* Frames allocate and free the same large arrays (.npy inputs, outputs): keep the
+   * freed memory in the process, so later frames reuse it instead of faulting in
+   * fresh pages from the kernel (most of a frame's system time otherwise). */
+  mallopt(M_MMAP_MAX, 0);
+  mallopt(M_TRIM_THRESHOLD, -1);
+#endif
   const char *model = NULL, *out = NULL, *frames = NULL, *precision = "fp32", *qparams = NULL, *dump = NULL;
   char *inputs[MAX_INPUTS];
   int num_inputs = 0;

@@ -467,7 +467,8 @@ fv_status fv_host_model_write_input(fv_host_model *m, int t, const float *data, 
 
 fv_status fv_host_model_read(fv_host_model *m, int t, fv_array *a, fv_error *err) {
   const fv_tensor *ts = &m->graph.tensors[t];
-  const int crop = fv_host_model_is_frame_tensor(m, t);
+  const fv_window *w = &m->win;  /* a window that is the whole frame needs no crop */
+  const int crop = fv_host_model_is_frame_tensor(m, t) && (w->x0 || w->y0 || w->w != w->frame_w || w->h != w->frame_h);
   size_t n = (size_t)fv_tensor_count(ts);
   memset(a, 0, sizeof *a);
   a->rank = ts->rank;

@@ -61,6 +61,86 @@ static void maxpool_s8(const fv_interp *in, const fv_pool2d_params *p, const int
   }
 }
 
+static void dequantize_s8(const fv_interp *in, const int8_t *x, size_t n, float scale, int32_t zp, float *y) {
+  if (!(scale > 0 && isfinite(scale))) {  /* outside the ukernels' contract */
+    fv_dequantize_s8_ref(x, n, scale, zp, y);
+    return;
+  }
+  switch (simd_level(in)) {
+#if defined(__x86_64__)
+  case 2: fv_dequantize_s8_avx512(x, n, scale, zp, y); return;
+  case 1: fv_dequantize_s8_avx2(x, n, scale, zp, y); return;
+#endif
+  default: fv_dequantize_s8_ref(x, n, scale, zp, y); return;
+  }
+}
+
+/* --- float elementwise kernels: the SIMD ukernels, bit for bit the references --- */
+
+static size_t sanitize_f32(const fv_interp *in, float *x, size_t n) {
+  switch (simd_level(in)) {
+#if defined(__x86_64__)
+  case 2: return fv_sanitize_f32_avx512(x, n, x);
+  case 1: return fv_sanitize_f32_avx2(x, n, x);
+#endif
+  default: return fv_sanitize_f32_ref(x, n, x);
+  }
+}
+
+static void unary_f32(const fv_interp *in, fv_activation act, const float *x, float *y, size_t n) {
+  switch (simd_level(in)) {
+#if defined(__x86_64__)
+  case 2: fv_unary_f32_avx512(act, x, y, n); return;
+  case 1: fv_unary_f32_avx2(act, x, y, n); return;
+#endif
+  default: fv_unary_f32_ref(act, x, y, n); return;
+  }
+}
+
+/* Step of an operand in the flat form: 1 the output's shape, 0 one value, -1 another broadcast. */
+static int flat_step(const int64_t d[4], const int64_t yd[4]) {
+  if (d[0] == yd[0] && d[1] == yd[1] && d[2] == yd[2] && d[3] == yd[3]) return 1;
+  return d[0] * d[1] * d[2] * d[3] == 1 ? 0 : -1;
+}
+
+static void binary_f32(const fv_interp *in, fv_binary_op op, const float *a, const int64_t ad[4], const float *b,
+                       const int64_t bd[4], float *y, const int64_t yd[4]) {
+  int sa = flat_step(ad, yd), sb = flat_step(bd, yd);
+  size_t n = (size_t)(yd[0] * yd[1] * yd[2] * yd[3]);
+  if (sa >= 0 && sb >= 0 && fv_binary_f32_fast_op(op)) switch (simd_level(in)) {
+#if defined(__x86_64__)
+    case 2: fv_binary_f32_avx512(op, a, sa, b, sb, y, n); return;
+    case 1: fv_binary_f32_avx2(op, a, sa, b, sb, y, n); return;
+#endif
+    default: break;
+    }
+  fv_binary_f32_ref(op, a, ad, b, bd, y, yd);
+}
+
+static void lut_s8(const fv_interp *in, const int8_t table[256], const int8_t *x, int8_t *y, size_t n) {
+#if defined(__x86_64__)
+  if (simd_level(in) == 2) {  /* the VBMI table lookup where the build has it, else the reference */
+    fv_lut_s8_avx512(table, x, y, n);
+    return;
+  }
+#endif
+  fv_lut_s8_ref(table, x, y, n);
+}
+
+static void add_s8(const fv_interp *in, const fv_add_s8_params *p, const int8_t *a, const int64_t ad[4], const int8_t *b,
+                   const int64_t bd[4], int8_t *y, const int64_t yd[4]) {
+  int sa = flat_step(ad, yd), sb = flat_step(bd, yd);
+  size_t n = (size_t)(yd[0] * yd[1] * yd[2] * yd[3]);
+  if (sa >= 0 && sb >= 0) switch (simd_level(in)) {
+#if defined(__x86_64__)
+    case 2: fv_add_s8_avx512(p, a, sa, b, sb, y, n); return;
+    case 1: fv_add_s8_avx2(p, a, sa, b, sb, y, n); return;
+#endif
+    default: break;
+    }
+  fv_add_s8_ref(p, a, ad, b, bd, y, yd);
+}
+
 /* A convolution node's packed weights for the best kernel this CPU runs. */
 struct fv_interp_conv {
   int tried;       /* packing was attempted (it may have been declined) */
@@ -77,6 +157,80 @@ static int keeps_buffer(const fv_graph *g, int t) {
 }
 
 static size_t count(const fv_graph *g, int t) { return (size_t)fv_tensor_count(&g->tensors[t]); }
+
+/* --- buffers: planned once, kept across frames ------------------------------------ */
+
+struct fv_interp_slot {
+  size_t bytes;  /* the largest tensor placed in it */
+  void *data;    /* allocated on first use */
+  int busy;      /* while planning: the tensor in it is still to be read */
+};
+
+/* A node's temporary k (converted input, rescaled part), grown to at least bytes and kept. */
+static void *temp_buffer(fv_interp *in, int k, size_t bytes) {
+  if (bytes > in->temp_bytes[k] || !in->temps[k]) {
+    void *b = malloc(bytes ? bytes : 1);
+    if (!b) return NULL;
+    free(in->temps[k]);
+    in->temps[k] = b;
+    in->temp_bytes[k] = bytes;
+  }
+  return in->temps[k];
+}
+
+/* The free slot that fits bytes best (the largest free one, grown, if none fits); a new one if all are busy. */
+static int pick_slot(fv_interp *in, size_t bytes) {
+  int best = -1;
+  for (int s = 0; s < in->num_slots; s++) {
+    const struct fv_interp_slot *c = &in->slots[s];
+    if (c->busy) continue;
+    if (best < 0) best = s;
+    const struct fv_interp_slot *b = &in->slots[best];
+    int fits = c->bytes >= bytes, best_fits = b->bytes >= bytes;
+    if (fits ? !best_fits || c->bytes < b->bytes : !best_fits && c->bytes > b->bytes) best = s;
+  }
+  if (best < 0) best = in->num_slots++;
+  if (in->slots[best].bytes < bytes) in->slots[best].bytes = bytes;
+  in->slots[best].busy = 1;
+  return best;
+}
+
+/* Places every node output that is read only inside the run (produced, then last
+ * read by a later node) in a slot no live tensor holds; needs last_use. */
+static int plan_slots(fv_interp *in) {
+  const fv_graph *g = in->g;
+  in->slot_of = malloc((size_t)g->num_tensors * sizeof *in->slot_of);
+  in->slots = calloc((size_t)g->num_nodes + 1, sizeof *in->slots);
+  if (!in->slot_of || !in->slots) return -1;
+  for (int t = 0; t < g->num_tensors; t++) in->slot_of[t] = -1;
+  for (int i = 0; i < g->num_nodes; i++) {
+    const fv_node *n = &g->nodes[i];
+    if (n->dead) continue;
+    int t = n->outputs[0];
+    if (!in->bufs[t] && in->slot_of[t] < 0 && in->last_use[t] > i && in->last_use[t] < g->num_nodes)
+      in->slot_of[t] = pick_slot(in, (count(g, t) + 1) * storage_size(g->tensors[t].storage));
+    for (int k = 0; k < n->num_inputs; k++) {
+      int u = n->inputs[k];
+      if (u >= 0 && in->last_use[u] == i && in->slot_of[u] >= 0) in->slots[in->slot_of[u]].busy = 0;
+    }
+  }
+  return 0;
+}
+
+/* The buffer of node output t: its slot's, or one of its own; NULL when out of memory. */
+static void *output_buffer(fv_interp *in, int t) {
+  if (in->bufs[t]) return in->bufs[t];
+  int s = in->slot_of[t];
+  if (s < 0) return in->bufs[t] = malloc((count(in->g, t) + 1) * storage_size(in->g->tensors[t].storage));
+  if (!in->slots[s].data) in->slots[s].data = malloc(in->slots[s].bytes);
+  return in->bufs[t] = in->slots[s].data;
+}
+
+/* After the node that reads t last: the slot's buffer stays for the next tensor. */
+static void release_buffer(fv_interp *in, int t) {
+  if (in->slot_of[t] < 0) free(in->bufs[t]);
+  in->bufs[t] = NULL;
+}
 
 fv_status fv_interp_init(fv_interp *in, const fv_graph *g, fv_precision p, fv_error *err) {
   memset(in, 0, sizeof *in);
@@ -107,6 +261,10 @@ fv_status fv_interp_init(fv_interp *in, const fv_graph *g, fv_precision p, fv_er
       return fv_fail(err, FV_ERR_NOMEM, "%s: input \"%s\": out of memory", g->path, g->tensors[t].name);
     }
   }
+  if (plan_slots(in)) {
+    fv_interp_free(in);
+    return fv_fail(err, FV_ERR_NOMEM, "%s: out of memory", g->path);
+  }
   fv_interp_reset_state(in);
   return FV_OK;
 }
@@ -120,7 +278,7 @@ float *fv_interp_buffer(fv_interp *in, int tensor) {
 void fv_interp_read(fv_interp *in, int tensor, float *dst) {
   const fv_tensor *t = &in->g->tensors[tensor];
   size_t n = count(in->g, tensor);
-  if (t->storage == FV_STORE_S8) fv_dequantize_s8_ref(in->bufs[tensor], n, t->q.scale, t->q.zero_point, dst);
+  if (t->storage == FV_STORE_S8) dequantize_s8(in, in->bufs[tensor], n, t->q.scale, t->q.zero_point, dst);
   else memcpy(dst, fv_interp_buffer(in, tensor), n * sizeof *dst);
 }
 
@@ -128,7 +286,7 @@ void fv_interp_write(fv_interp *in, int tensor, const float *src) {
   const fv_tensor *t = &in->g->tensors[tensor];
   size_t n = count(in->g, tensor);
   if (t->storage == FV_STORE_S8) {
-    fv_quantize_s8_ref(src, n, t->q.scale, t->q.zero_point, in->bufs[tensor]);
+    quantize_s8(in, src, n, t->q.scale, t->q.zero_point, in->bufs[tensor]);
     return;
   }
   memcpy(in->bufs[tensor], src, n * sizeof *src);
@@ -306,9 +464,9 @@ static void run_node_f32(fv_interp *in, const fv_node *n, const float *const *in
     if (n->num_inputs == 2) {  /* Add, Sub, Mul, Div, Max, Min, Pow with a tensor exponent */
       int64_t bd[4];
       dims_of(g, n->inputs[1], bd);
-      fv_binary_f32_ref(binary_op(n->op), x, xd, ins[1], bd, y, yd);
+      binary_f32(in, binary_op(n->op), x, xd, ins[1], bd, y, yd);
     } else {
-      fv_unary_f32_ref(fv_node_activation(n), x, y, ny);
+      unary_f32(in, fv_node_activation(n), x, y, ny);
     }
     break;
   }
@@ -349,13 +507,18 @@ static void run_node_s8(fv_interp *in, const fv_node *n, const int8_t *const *in
       dims_of(g, n->inputs[k], d);
       const fv_tensor *it = &g->tensors[n->inputs[k]];
       const int8_t *src = ins[k];
-      int8_t *tmp = NULL;
-      if (!s->in_copy[k] && (tmp = malloc(count(g, n->inputs[k])))) {
-        requantize_s8(in, ins[k], count(g, n->inputs[k]), it->q.zero_point, s->in_rq[k], yt->q.zero_point, tmp);
+      size_t nk = count(g, n->inputs[k]);
+      if (!s->in_copy[k] && axis == 1 && d[0] == 1) {  /* the part is one contiguous run of the output */
+        requantize_s8(in, src, nk, it->q.zero_point, s->in_rq[k], yt->q.zero_point, y + off * d[2] * d[3]);
+        off += d[axis];
+        continue;
+      }
+      int8_t *tmp = s->in_copy[k] ? NULL : temp_buffer(in, FV_NODE_MAX_INPUTS, nk);
+      if (tmp) {
+        requantize_s8(in, src, nk, it->q.zero_point, s->in_rq[k], yt->q.zero_point, tmp);
         src = tmp;
       }
       fv_concat_part_ref(src, d, axis, off, y, yd, 1);
-      free(tmp);
       off += d[axis];
     }
     break;
@@ -366,7 +529,7 @@ static void run_node_s8(fv_interp *in, const fv_node *n, const int8_t *const *in
   case FV_OP_DIV: {
     int64_t bd[4];
     dims_of(g, n->inputs[1], bd);
-    if (n->op == FV_OP_ADD || n->op == FV_OP_SUB) fv_add_s8_ref(&s->add, ins[0], xd, ins[1], bd, y, yd);
+    if (n->op == FV_OP_ADD || n->op == FV_OP_SUB) add_s8(in, &s->add, ins[0], xd, ins[1], bd, y, yd);
     else fv_mul_s8_ref(&s->mul, ins[0], xd, ins[1], bd, y, yd);
     break;
   }
@@ -378,7 +541,7 @@ static void run_node_s8(fv_interp *in, const fv_node *n, const int8_t *const *in
     else fv_kernel_apply_s8_rows_ref(&p, &s->mul, ins[0], all, ins[1], all, y, all, 0, p.h);
     break;
   }
-  default: fv_lut_s8_ref(s->lut, ins[0], y, count(g, n->outputs[0])); break;
+  default: lut_s8(in, s->lut, ins[0], y, count(g, n->outputs[0])); break;
   }
 }
 
@@ -392,20 +555,19 @@ static void run_convert(fv_interp *in, const fv_node *n, void *y) {
     quantize_s8(in, x, num, dst->q.scale, dst->q.zero_point, y);
     return;
   }
-  if (src->storage == FV_STORE_S8) fv_dequantize_s8_ref(x, num, src->q.scale, src->q.zero_point, y);
+  if (src->storage == FV_STORE_S8) dequantize_s8(in, x, num, src->q.scale, src->q.zero_point, y);
   else memcpy(y, x, num * sizeof(float));
   if (dst->storage == FV_STORE_F16) fv_round_f16_ref(y, num);
 }
 
 /* --- the schedule ------------------------------------------------------------------- */
 
-/* An input as the node's precision needs it; *owned is set when a temporary was made. */
-static const void *input_view(fv_interp *in, const fv_node *n, int k, void **owned) {
+/* An input as the node's precision needs it: the tensor, or it converted into temporary k. */
+static const void *input_view(fv_interp *in, const fv_node *n, int k) {
   const fv_graph *g = in->g;
   int t = n->inputs[k];
   const fv_tensor *ts = &g->tensors[t];
   size_t num = count(g, t);
-  *owned = NULL;
   /* constants the kernels do not read as values (shapes, pads, Conv weights of
    * an int8 node, which uses its lowered copy) pass as they are */
   if (ts->data && (ts->dtype != FV_DTYPE_FLOAT32 || (n->precision == FV_STORE_S8 && (k >= 2 || !n->s8->consts[k]))))
@@ -414,20 +576,20 @@ static const void *input_view(fv_interp *in, const fv_node *n, int k, void **own
   if (n->precision == FV_STORE_S8) {
     if (ts->data) return n->s8->consts[k];
     if (ts->storage == FV_STORE_S8) return in->bufs[t];
-    int8_t *q = malloc(num ? num : 1);
+    int8_t *q = temp_buffer(in, k, num);
     if (q) quantize_s8(in, in->bufs[t], num, ts->q.scale, ts->q.zero_point, q);
-    return *owned = q;
+    return q;
   }
   if (n->op == FV_OP_CONV && k == 1 && n->precision == FV_STORE_F16) return n->f16_weights;
   if (ts->storage == n->precision && !ts->data) return in->bufs[t];
   if (ts->data && n->precision == FV_STORE_F32) return ts->data;
-  float *f = malloc((num ? num : 1) * sizeof *f);
+  float *f = temp_buffer(in, k, num * sizeof *f);
   if (!f) return NULL;
   if (ts->data) memcpy(f, ts->data, num * sizeof *f);
-  else if (ts->storage == FV_STORE_S8) fv_dequantize_s8_ref(in->bufs[t], num, ts->q.scale, ts->q.zero_point, f);
+  else if (ts->storage == FV_STORE_S8) dequantize_s8(in, in->bufs[t], num, ts->q.scale, ts->q.zero_point, f);
   else memcpy(f, in->bufs[t], num * sizeof *f);
   if (n->precision == FV_STORE_F16) fv_round_f16_ref(f, num);
-  return *owned = f;
+  return f;
 }
 
 static int is_state_input(const fv_graph *g, int t) {
@@ -442,7 +604,7 @@ size_t fv_interp_sanitize_inputs(fv_interp *in) {
   for (int i = 0; i < g->num_inputs; i++) {
     int t = g->inputs[i];
     if (is_state_input(g, t) || g->tensors[t].storage == FV_STORE_S8 || !in->bufs[t]) continue;
-    changed += fv_sanitize_f32_ref(in->bufs[t], count(g, t), in->bufs[t]);
+    changed += sanitize_f32(in, in->bufs[t], count(g, t));
   }
   return changed;
 }
@@ -458,18 +620,15 @@ fv_status fv_interp_run(fv_interp *in, fv_error *err) {
       return fv_fail(err, FV_ERR_ARG, "%s: node \"%s\" is int8 but not lowered", g->path, n->name);
     int t = n->outputs[0];
     size_t ny = count(g, t);
-    if (!in->bufs[t] && !(in->bufs[t] = malloc((ny + 1) * storage_size(g->tensors[t].storage))))
-      return fv_fail(err, FV_ERR_NOMEM, "%s: node \"%s\": out of memory", g->path, n->name);
+    if (!output_buffer(in, t)) return fv_fail(err, FV_ERR_NOMEM, "%s: node \"%s\": out of memory", g->path, n->name);
     const void *ins[FV_NODE_MAX_INPUTS] = {0};
-    void *owned[FV_NODE_MAX_INPUTS] = {0};
     int ok = 1;
     for (int k = 0; k < n->num_inputs; k++)
-      if (n->inputs[k] >= 0) ok &= (ins[k] = input_view(in, n, k, &owned[k])) != NULL;
+      if (n->inputs[k] >= 0) ok &= (ins[k] = input_view(in, n, k)) != NULL;
     if (ok && n->op == FV_OP_CONVERT) run_convert(in, n, in->bufs[t]);
     else if (ok && n->precision == FV_STORE_S8) run_node_s8(in, n, (const int8_t *const *)ins, in->bufs[t]);
     else if (ok) run_node_f32(in, n, (const float *const *)ins, in->bufs[t]);
     if (ok && n->precision == FV_STORE_F16) in->f16_saturated += fv_round_f16_ref(in->bufs[t], ny);
-    for (int k = 0; k < n->num_inputs; k++) free(owned[k]);
     if (!ok) return fv_fail(err, FV_ERR_NOMEM, "%s: node \"%s\": out of memory", g->path, n->name);
     if (in->hook) {
       const float *view = fv_interp_buffer(in, t);
@@ -481,10 +640,7 @@ fv_status fv_interp_run(fv_interp *in, fv_error *err) {
     }
     for (int k = 0; k < n->num_inputs; k++) {
       int u = n->inputs[k];
-      if (u >= 0 && in->last_use[u] == i && in->bufs[u]) {
-        free(in->bufs[u]);
-        in->bufs[u] = NULL;
-      }
+      if (u >= 0 && in->last_use[u] == i && in->bufs[u]) release_buffer(in, u);
     }
   }
   free(scratch);
@@ -493,7 +649,13 @@ fv_status fv_interp_run(fv_interp *in, fv_error *err) {
 
 void fv_interp_free(fv_interp *in) {
   if (in->bufs)
-    for (int t = 0; t < in->num_bufs; t++) free(in->bufs[t]);
+    for (int t = 0; t < in->num_bufs; t++)
+      if (!in->slot_of || in->slot_of[t] < 0) free(in->bufs[t]);
+  free(in->slot_of);
+  if (in->slots)
+    for (int s = 0; s < in->num_slots; s++) free(in->slots[s].data);
+  free(in->slots);
+  for (int k = 0; k <= FV_NODE_MAX_INPUTS; k++) free(in->temps[k]);
   free(in->bufs);
   free(in->last_use);
   if (in->convs)

@@ -39,6 +39,14 @@ typedef struct fv_interp {
   int num_convs;
   void *scratch;                /* FV_CONV_ALIGN-aligned, shared by every convolution */
   size_t scratch_bytes;
+  /* Node outputs read only inside the run share buffers planned at init by
+   * liveness (slots), allocated on first use and kept, so frames after the
+   * first allocate nothing and take no page faults; -1: a buffer of its own. */
+  int *slot_of;                 /* per tensor */
+  struct fv_interp_slot *slots;
+  int num_slots;
+  void *temps[FV_NODE_MAX_INPUTS + 1]; /* a node's converted inputs (and Concat's rescaled part), kept */
+  size_t temp_bytes[FV_NODE_MAX_INPUTS + 1];
 } fv_interp;
 
 /* g must have been through fv_graph_prepare (and, for int8 nodes, fv_graph_lower_s8). */

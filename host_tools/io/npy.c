@@ -28,6 +28,13 @@ static uint64_t le(const unsigned char *p, int n) {
   return v;
 }
 
+static int host_is_little_endian(void) {
+  const uint32_t one = 1;
+  unsigned char b;
+  memcpy(&b, &one, 1);
+  return b == 1;
+}
+
 static float bits_f32(uint32_t u) {
   float f;
   memcpy(&f, &u, 4);
@@ -252,6 +259,11 @@ fv_status fv_npy_read(const char *path, fv_array *out, fv_error *err) {
                  (unsigned long long)count);
     goto done;
   }
+  if (type == T_F4 && host_is_little_endian()) {  /* the file's bytes are the floats: read them in place */
+    if (fread(out->data, sizeof(float), (size_t)count, fp) != (size_t)count)
+      st = fv_fail(err, FV_ERR_FORMAT, "%s: data is truncated", path);
+    goto done;
+  }
   for (uint64_t i = 0; i < count;) {
     size_t n = count - i < 4096 ? (size_t)(count - i) : 4096;
     if (fread(buf, (size_t)isize, n, fp) != n) {
@@ -303,6 +315,10 @@ fv_status fv_npy_write(const char *path, const fv_array *a, fv_error *err) {
   if ((st = fv_atomic_write(&f, pre, sizeof pre, err)) != FV_OK ||
       (st = fv_atomic_write(&f, hdr, (size_t)n, err)) != FV_OK)
     return st;
+  if (host_is_little_endian()) {  /* '<f4' is the floats' own bytes */
+    if (count && (st = fv_atomic_write(&f, a->data, (size_t)count * sizeof(float), err)) != FV_OK) return st;
+    return fv_atomic_commit(&f, err);
+  }
   unsigned char buf[4096 * 4];
   for (size_t i = 0; i < count;) {
     size_t k = count - i < 4096 ? count - i : 4096;
