@@ -474,6 +474,28 @@ static void run_node_f32(fv_interp *in, const fv_node *n, const float *const *in
 
 /* --- int8 kernels ----------------------------------------------------------------- */
 
+/* A nearest resize by exactly 2 (as the generated code detects it) by the SIMD kernel; 0: not one. */
+static int resize2x_s8(const fv_interp *in, const fv_node *n, const int64_t xd[4], const int64_t yd[4], const int8_t *x,
+                       int8_t *y) {
+  if ((n->op != FV_OP_RESIZE && n->op != FV_OP_UPSAMPLE) || xd[0] != 1 || simd_level(in) == 0) return 0;
+  fv_resize_params p;
+  fv_node_resize_params(n, xd, yd, &p);
+  if (p.mode != FV_RESIZE_NEAREST || p.out_h != 2 * p.in_h || p.out_w != 2 * p.in_w) return 0;
+  for (int i = 0; i < p.out_h; i++)
+    if (fv_resize_nearest_source(&p, i, p.in_h, p.out_h, p.scale_h) != i / 2) return 0;
+  for (int i = 0; i < p.out_w; i++)
+    if (fv_resize_nearest_source(&p, i, p.in_w, p.out_w, p.scale_w) != i / 2) return 0;
+#if defined(__x86_64__)
+  const int rows = (int)(yd[1] * yd[2]);
+  if (simd_level(in) == 2) fv_resize2x_s8_avx512(x, p.in_h, p.in_w, y, 0, rows);
+  else fv_resize2x_s8_avx2(x, p.in_h, p.in_w, y, 0, rows);
+  return 1;
+#else
+  (void)x, (void)y;
+  return 0;
+#endif
+}
+
 static void run_node_s8(fv_interp *in, const fv_node *n, const int8_t *const *ins, int8_t *y) {
   const fv_graph *g = in->g;
   const fv_s8_node *s = n->s8;
@@ -481,6 +503,7 @@ static void run_node_s8(fv_interp *in, const fv_node *n, const int8_t *const *in
   int64_t xd[4], yd[4];
   dims_of(g, n->inputs[0], xd);
   dims_of(g, n->outputs[0], yd);
+  if (resize2x_s8(in, n, xd, yd, ins[0], y)) return;
   if (run_movement(g, n, (const void *const *)ins, y, 1, &s->pad_value)) return;
   switch (n->op) {
   case FV_OP_CONV: {
