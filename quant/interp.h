@@ -30,8 +30,10 @@ typedef struct fv_interp {
   void *hook_user;
   size_t f16_saturated;    /* values that saturated at +-65504, since init */
   size_t inputs_sanitized; /* graph input values clamped at FV_INPUT_LIMIT, since init */
-  /* Convolutions (and int8 requantize / quantize) run the optimized kernels,
-   * bit-exact with the references for int8 and fp16 nodes (docs/numerics.md);
+  /* Convolutions, the elementwise and int8 boundary layers (requantize, quantize,
+   * dequantize, table lookups, flat Add and fp32 binary/unary, the input clamp) and
+   * int8 pooling and Resize by 2 run the optimized kernels, bit-exact with the
+   * references (fp32 convolutions only in FP32_FAST: docs/numerics.md);
    * weights are packed on a node's first run and kept.  Set reference_kernels before the first run to use the scalar
    * references instead (the tests compare the two). */
   int reference_kernels;
