@@ -153,14 +153,19 @@ class SequenceSampler:
         return {k: torch.from_numpy(np.stack([it[k] for it in items], 1)) for k in items[0]}
 
 
-def run_sequence(model, b):
-    """b: dict of [T,N,C,H,W]; returns outputs [T,N,3,H,W]."""
+def run_sequence(model, b, multiple=16):
+    """b: dict of [T,N,C,H,W]; returns outputs [T,N,3,H,W].  A frame whose sides
+    are not multiples of `multiple` (the zoo denoisers' 4 poolings) is padded on
+    the right and bottom by edge replication and the output cropped back, as
+    the C pipeline does (docs/frame-format.md, "Frames of any size")."""
     T, N, _, H, W = b["color"].shape
-    states = model.zero_states(N, H, W)
+    ph, pw = -H % multiple, -W % multiple
+    pad = (lambda x: F.pad(x, (0, pw, 0, ph), mode="replicate")) if ph or pw else (lambda x: x)
+    states = model.zero_states(N, H + ph, W + pw)
     outs = []
     for t in range(T):
-        o = model(b["color"][t], b["albedo"][t], b["normal"][t], b["depth"][t], b["roughness"][t], *states)
-        outs.append(o[0])
+        o = model(*(pad(b[k][t]) for k in ("color", "albedo", "normal", "depth", "roughness")), *states)
+        outs.append(o[0][..., :H, :W])
         states = list(o[1:])
     return torch.stack(outs, 0)
 
