@@ -454,6 +454,18 @@ class DeepFocus(nn.Module):
 
 # --- Multifocal ------------------------------------------------------------------
 
+def interleaved_trunk(nin, nout, width, depth):
+    """The display models' net at half resolution (after SpaceToDepth(2)): an
+    input conv, depth - 2 inner convs, and a last conv that starts at zero, so
+    the untrained model is exactly its fixed baseline."""
+    inp = conv3(nin * 4, width)
+    body = nn.ModuleList([conv3(width, width) for _ in range(depth - 2)])
+    outc = conv3(width, nout * 4)
+    nn.init.zeros_(outc.weight)
+    nn.init.zeros_(outc.bias)
+    return inp, body, outc
+
+
 class Multifocal(nn.Module):
     """Multifocal decomposition (DeepFocus' multifocal model, at CPU scale):
     RGB-D -> M display planes at fixed diopters (0.2/0.8/1.4/2.0 D, plane 0
@@ -484,11 +496,7 @@ class Multifocal(nn.Module):
         if any(b <= a for a, b in zip(self.diopters, self.diopters[1:])) or self.diopters[0] <= 0:
             raise ValueError(f"plane diopters {self.diopters} must be positive and increasing")
         m = self.num_planes
-        self.inp = conv3((5 + m) * 4, width)
-        self.body = nn.ModuleList([conv3(width, width) for _ in range(depth - 2)])
-        self.outc = conv3(width, 3 * m * 4)
-        nn.init.zeros_(self.outc.weight)
-        nn.init.zeros_(self.outc.bias)
+        self.inp, self.body, self.outc = interleaved_trunk(5 + m, 3 * m, width, depth)
 
     @property
     def num_planes(self):
@@ -570,11 +578,7 @@ class LightField(nn.Module):
             raise ValueError(f"views {views} must be odd and >= 3, layers {layers} >= 1")
         self.width, self.depth, self.views, self.layers = width, depth, views, layers
         nv = views * views - 1
-        self.inp = conv3((5 + nv) * 4, width)
-        self.body = nn.ModuleList([conv3(width, width) for _ in range(depth - 2)])
-        self.outc = conv3(width, 3 * nv * 4)
-        nn.init.zeros_(self.outc.weight)
-        nn.init.zeros_(self.outc.bias)
+        self.inp, self.body, self.outc = interleaved_trunk(5 + nv, 3 * nv, width, depth)
 
     @property
     def grid(self):
