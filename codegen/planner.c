@@ -196,7 +196,7 @@ static int64_t search(placer *pl, int *best_order, int64_t best, int64_t lower, 
                       int *evals_out) {
   int n = pl->n, evals = 0;
   int max_evals = o && o->max_evals ? o->max_evals : 4000;
-  int64_t max_work = o && o->max_work > 0 ? o->max_work : 200000;
+  int64_t max_work = o && o->max_work > 0 ? o->max_work : 500000;
   uint64_t rng = o && o->seed ? o->seed : 0x243F6A8885A308D3ull;
   int *cur = malloc(((size_t)n + 1) * sizeof *cur), *cand = malloc(((size_t)n + 1) * sizeof *cand);
   if (!cur || !cand || n < 2 || max_evals < 0 || best <= lower) {

@@ -52,8 +52,8 @@ typedef struct fv_arena_item {
 typedef struct fv_search_opts {
   uint64_t seed;     /* 0: a fixed default, so plans are reproducible */
   int max_evals;     /* placements the search may try; 0: 4000; < 0: no search */
-  int64_t max_work;  /* cap on evals x items, so big graphs stop early without a clock
-                        (a clock made plans depend on the machine's load); 0: 200000 */
+  int64_t max_work;  /* cap on evals x items: big graphs stop early, by a count, not a clock
+                        (a clock made plans depend on the machine's load); 0: 500000 */
 } fv_search_opts;
 
 typedef struct fv_arena_result {
