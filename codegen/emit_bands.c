@@ -287,7 +287,7 @@ static void band_rows_kernel(emitter *e, const band_layer *l) {
   } else {
     fv_resize_params rp;
     fv_node_resize_params(n, xd, yd, &rp);
-    if (fv_emit_elem_bytes(n->precision) == 1 && fv_emit_resize_is_2x(&rp)) {
+    if (fv_emit_elem_bytes(n->precision) == 1 && fv_resize_is_2x(&rp)) {
       fprintf(c, "      fv_resize2x_s8_rows_%s(%s, (fv_rows_view){%s, %lld}, %d, %s, (fv_rows_view){%s, %lld}, %d, r[%d], r[%d]);\n",
               e->uk_isa, x->ptr, x->row0, x->rows, (int)xd[3], y->ptr, y->row0, y->rows, (int)yd[1], 2 * k, 2 * k + 1);
       e->used |= K_UK_RESIZE_ROWS;

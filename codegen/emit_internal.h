@@ -87,7 +87,6 @@ void fv_emit_pool_params(FILE *c, const char *indent, const fv_node *n, const in
 void fv_emit_resize_params(FILE *c, const char *indent, const fv_resize_params *p);
 int fv_emit_s8_pool_fast(const fv_graph *g, const fv_node *n);
 int fv_emit_s8_maxpool_any(const fv_graph *g, const fv_node *n);
-int fv_emit_resize_is_2x(const fv_resize_params *p);
 const char *fv_emit_binary_name(fv_op op);
 void fv_emit_convert_f16(emitter *e, const fv_node *n, const char *indent, const char *x, const char *y,
                         const char *count);

@@ -78,16 +78,6 @@ int fv_emit_s8_maxpool_any(const fv_graph *g, const fv_node *n) {
   return n->op == FV_OP_MAXPOOL && xd[0] == 1 && !fv_emit_s8_pool_fast(g, n);
 }
 
-/* Whether a nearest Resize is an exact 2x upsampling (every source index i / 2). */
-int fv_emit_resize_is_2x(const fv_resize_params *p) {
-  if (p->mode != FV_RESIZE_NEAREST || p->out_h != 2 * p->in_h || p->out_w != 2 * p->in_w) return 0;
-  for (int i = 0; i < p->out_h; i++)
-    if (fv_resize_nearest_source(p, i, p->in_h, p->out_h, p->scale_h) != i / 2) return 0;
-  for (int i = 0; i < p->out_w; i++)
-    if (fv_resize_nearest_source(p, i, p->in_w, p->out_w, p->scale_w) != i / 2) return 0;
-  return 1;
-}
-
 /* The fv_binary_op op computes with (ops.def's binary column), as C source. */
 const char *fv_emit_binary_name(fv_op op) {
   static const char *const names[] = {
@@ -255,7 +245,7 @@ static void resize_layer(emitter *e, const layer *l) {
   const int64_t *xd = l->xd, *yd = l->yd;
   fv_resize_params rp;
   fv_node_resize_params(n, xd, yd, &rp);
-  if (l->elem == 1 && xd[0] == 1 && fv_emit_resize_is_2x(&rp)) {
+  if (l->elem == 1 && xd[0] == 1 && fv_resize_is_2x(&rp)) {
     fprintf(c, "    const uk_call u = {.kind = UK_RESIZE, .x = %s, .y = %s, .in_h = %d, .in_w = %d};\n    run_uk(ctx, &u, %d, 2);\n",
             l->x, l->y, (int)xd[2], (int)xd[3], (int)(yd[1] * yd[2]));
     e->used |= K_UK_RESIZE;

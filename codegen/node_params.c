@@ -32,6 +32,15 @@ void fv_node_resize_params(const fv_node *n, const int64_t xd[4], const int64_t 
                           (int)yd[2], (int)yd[3], n->attrs.scale_h, n->attrs.scale_w};
 }
 
+int fv_resize_is_2x(const fv_resize_params *p) {
+  if (p->mode != FV_RESIZE_NEAREST || p->out_h != 2 * p->in_h || p->out_w != 2 * p->in_w) return 0;
+  for (int i = 0; i < p->out_h; i++)
+    if (fv_resize_nearest_source(p, i, p->in_h, p->out_h, p->scale_h) != i / 2) return 0;
+  for (int i = 0; i < p->out_w; i++)
+    if (fv_resize_nearest_source(p, i, p->in_w, p->out_w, p->scale_w) != i / 2) return 0;
+  return 1;
+}
+
 void fv_node_softmax_bounds(const fv_graph *g, const fv_node *n, int64_t *outer, int64_t *len, int64_t *inner) {
   const fv_tensor *x = &g->tensors[n->inputs[0]];
   const int axis = n->attrs.axis;

@@ -18,6 +18,10 @@ void fv_node_pool_params(const fv_node *n, const int64_t xd[4], const int64_t yd
 /* Resize / Upsample n from xd to yd, as fv_node_pool_params. */
 void fv_node_resize_params(const fv_node *n, const int64_t xd[4], const int64_t yd[4], fv_resize_params *p);
 
+/* Whether a nearest Resize is an exact 2x upsampling (every source index i / 2):
+ * where the emitter and the interpreter call the resize2x_s8 kernels. */
+int fv_resize_is_2x(const fv_resize_params *p);
+
 /* Softmax n as [outer][len][inner] over its axis (shape inference made it
  * non-negative): from opset 13 the axis alone, before it the axis and all
  * dims after it, flattened (ONNX's two definitions). */

@@ -480,11 +480,7 @@ static int resize2x_s8(const fv_interp *in, const fv_node *n, const int64_t xd[4
   if ((n->op != FV_OP_RESIZE && n->op != FV_OP_UPSAMPLE) || xd[0] != 1 || simd_level(in) == 0) return 0;
   fv_resize_params p;
   fv_node_resize_params(n, xd, yd, &p);
-  if (p.mode != FV_RESIZE_NEAREST || p.out_h != 2 * p.in_h || p.out_w != 2 * p.in_w) return 0;
-  for (int i = 0; i < p.out_h; i++)
-    if (fv_resize_nearest_source(&p, i, p.in_h, p.out_h, p.scale_h) != i / 2) return 0;
-  for (int i = 0; i < p.out_w; i++)
-    if (fv_resize_nearest_source(&p, i, p.in_w, p.out_w, p.scale_w) != i / 2) return 0;
+  if (!fv_resize_is_2x(&p)) return 0;
 #if defined(__x86_64__)
   const int rows = (int)(yd[1] * yd[2]);
   if (simd_level(in) == 2) fv_resize2x_s8_avx512(x, p.in_h, p.in_w, y, 0, rows);
